@@ -1,0 +1,106 @@
+"""The subcommands as frozen dataclasses: each field is a flag, each ``run`` calls the library.
+
+Imports of heavy modules (mujoco, the IK stack) happen inside ``run`` so that ``robostriker --help``
+and light commands start fast.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+
+def _print_json(obj: object) -> None:
+    sys.stdout.write(json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+@dataclass(frozen=True)
+class Inspect:
+    """Print what a mocap file holds: format, skeleton family, frames, rate, units, height, mapping."""
+
+    file: tyro.conf.Positional[Path]
+    """A .bvh or .mvnx file."""
+    json: bool = False
+    """Print one JSON object instead of a table."""
+    unit: str | None = None
+    """Force the source length unit (m, cm, mm, inch, cmu) instead of detecting it."""
+    up: str | None = None
+    """Force the source up axis (x, y, z, -x, -y, -z) instead of detecting it."""
+    name_map: Path | None = None
+    """A TOML name map for a skeleton that no shipped family recognises."""
+
+    def run(self) -> int:
+        from robostriker.mocap.inspect import format_inspection, inspect_clip
+
+        info = inspect_clip(self.file, unit=self.unit, up=self.up, name_map=self.name_map)
+        if self.json:
+            _print_json(info)
+        else:
+            sys.stdout.write(format_inspection(info) + "\n")
+        return 0
+
+
+@dataclass(frozen=True)
+class RobotInfo:
+    """Print the robot model's facts: joints, limits, bodies, sites, mass, model hash."""
+
+    robot: tyro.conf.Positional[str] = "g1"
+    """Robot name."""
+    json: bool = False
+    """Print one JSON object instead of a table."""
+
+    def run(self) -> int:
+        from robostriker.cli.render import robot_info_text
+        from robostriker.retarget.robots import robot_info
+
+        info = robot_info(self.robot)
+        if self.json:
+            _print_json(info)
+        else:
+            sys.stdout.write(robot_info_text(info) + "\n")
+        return 0
+
+
+@dataclass(frozen=True)
+class RobotExport:
+    """Write a self-contained robot model file (DIR/g1.xml or DIR/g1.urdf)."""
+
+    robot: tyro.conf.Positional[str] = "g1"
+    """Robot name."""
+    format: Literal["mjcf", "urdf"] = "mjcf"
+    """Output format."""
+    out: Annotated[Path, tyro.conf.arg(aliases=["-o"])] = Path("out/robot")
+    """Output folder."""
+
+    def run(self) -> int:
+        from robostriker.retarget.robots import export_robot
+
+        path = export_robot(self.robot, fmt=self.format, out_dir=self.out)
+        sys.stdout.write(f"{path}\n")
+        return 0
+
+
+Robot = (
+    Annotated[RobotInfo, tyro.conf.subcommand("info")]
+    | Annotated[RobotExport, tyro.conf.subcommand("export")]
+)
+
+
+@dataclass(frozen=True)
+class RobotCmd:
+    """Robot models: `robot info g1`, `robot export g1 --format urdf -o DIR`."""
+
+    action: Robot
+
+    def run(self) -> int:
+        return self.action.run()
+
+
+Command = (
+    Annotated[Inspect, tyro.conf.subcommand("inspect")] | Annotated[RobotCmd, tyro.conf.subcommand("robot")]
+)

@@ -1,0 +1,82 @@
+"""Entry point of the ``robostriker`` command.
+
+This module only turns command-line words into calls of library functions and turns the library's
+:class:`~robostriker.mocap.errors.InputError` into one ``error:`` line and exit status 2. Pass
+``--debug`` anywhere on the command line to see full tracebacks instead.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from collections.abc import Sequence
+
+import tyro
+
+from robostriker.cli import commands
+from robostriker.mocap.errors import InputError
+
+logger = logging.getLogger("robostriker")
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 1
+
+
+def _split_global_flags(argv: Sequence[str]) -> tuple[list[str], bool, int]:
+    """Strip ``--debug`` and ``-v``/``-q`` wherever they stand, so every subcommand accepts them."""
+    rest: list[str] = []
+    debug = False
+    verbosity = 0
+    for arg in argv:
+        if arg == "--debug":
+            debug = True
+        elif arg in ("-v", "--verbose"):
+            verbosity += 1
+        elif arg in ("-q", "--quiet"):
+            verbosity -= 1
+        else:
+            rest.append(arg)
+    return rest, debug, verbosity
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the process exit status."""
+    args, debug, verbosity = _split_global_flags(sys.argv[1:] if argv is None else argv)
+    level = logging.DEBUG if debug or verbosity > 0 else logging.WARNING if verbosity < 0 else logging.INFO
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    cmd = tyro.cli(
+        commands.Command,
+        args=args,
+        prog="robostriker",
+        description="Humanoid motion data and skills for the Unitree G1.",
+        config=(tyro.conf.OmitSubcommandPrefixes, tyro.conf.OmitArgPrefixes),
+    )
+    try:
+        return int(cmd.run() or 0)
+    except (InputError, ValueError) as exc:
+        # Library functions raise ValueError (InputError is one) for anything the user can fix: a bad
+        # file, an unknown name, an option out of range. Their messages already say where and what.
+        if debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        if debug:
+            raise
+        print(f"error: {exc.filename}: {exc.strerror}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if debug:
+            raise
+        print(
+            f"error: internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

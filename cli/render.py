@@ -1,0 +1,61 @@
+"""Human-readable tables for the command line (rich), kept apart from the library's data."""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+
+def to_text(*renderables: Any, width: int = 120) -> str:
+    """Render rich objects to plain text (no colour codes), for stdout or a test."""
+    buf = io.StringIO()
+    console = Console(
+        file=buf, width=width, color_system=None, highlight=False, soft_wrap=False, markup=False
+    )
+    for r in renderables:
+        console.print(r)
+    return buf.getvalue().rstrip("\n")
+
+
+def key_values(title: str, rows: Mapping[str, Any]) -> Table:
+    table = Table(title=title, show_header=False, title_justify="left")
+    table.add_column("key", style="bold")
+    table.add_column("value")
+    for k, v in rows.items():
+        table.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
+    return table
+
+
+def records(title: str, columns: Sequence[str], rows: Sequence[Sequence[Any]]) -> Table:
+    table = Table(title=title, title_justify="left")
+    for c in columns:
+        table.add_column(c, justify="left" if c in (columns[0],) else "right")
+    for row in rows:
+        table.add_row(*(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row))
+    return table
+
+
+def robot_info_text(info: Mapping[str, Any]) -> str:
+    """The `robot info` summary and joint table."""
+    summary = key_values(
+        f"robot {info['name']} ({info['model_name']})",
+        {
+            "dof": info["dof"],
+            "bodies": len(info["bodies"]),
+            "sites": ", ".join(info["sites"]),
+            "total mass [kg]": info["total_mass"],
+            "standing height [m]": info["standing_height"],
+            "model hash": info["model_hash"][:16],
+            "mujoco": info["mujoco_version"],
+        },
+    )
+    cols = ["joint", "lower [rad]", "upper [rad]", "effort [N m]", "velocity [rad/s]", "armature", "motor"]
+    rows = [
+        [j["name"], j["lower"], j["upper"], j["effort"], j["velocity"], j["armature"], j["motor"]]
+        for j in info["joints"]
+    ]
+    return to_text(summary, records("joints (MuJoCo order)", cols, rows))

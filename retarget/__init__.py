@@ -1,0 +1,1 @@
+"""Robot models, IK retargeting, the motion library and its checks and exports."""

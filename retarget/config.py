@@ -1,0 +1,309 @@
+"""Retargeting configuration: frozen dataclasses, read from TOML by name, layered and strict.
+
+Layers, later ones win: the robot's map (``data/retarget/g1.toml``), the skeleton family's file
+(``data/retarget/families/<family>.toml``, if shipped), then the user's ``--config`` file. Every layer is
+checked against the dataclass fields, so a misspelt key is an error naming the file, the key and the valid
+keys, never a silently ignored setting.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from robostriker import data
+from robostriker.mocap.errors import InputError
+
+
+@dataclass(frozen=True)
+class TaskWeight:
+    """IK weights of one target.
+
+    Attributes:
+        position: mink position cost [1/m]; 0 disables the position term.
+        orientation: mink orientation cost [1/rad]; 0 disables the orientation term.
+        offset: Target offset in the target's segment frame (x forward, y left, z up) [m].
+    """
+
+    position: float = 0.0
+    orientation: float = 0.0
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class StanceConfig:
+    """Stance detection on the human feet and the foot lock that follows.
+
+    Attributes:
+        height: A foot lower than this above the local floor may be in stance [m].
+        speed: ...and slower than this horizontally [m/s].
+        min_duration: Shorter stance or swing phases are merged away [s].
+        blend: Time over which a foot target eases into and out of its locked pose [s].
+        weight_scale: Factor on a sole's IK weights while it is locked.
+        floor_window: Width of the moving window that estimates the human floor height [s].
+        use_source_contacts: Use the file's own foot contacts (MVNX footContacts) where present.
+    """
+
+    height: float = 0.05
+    speed: float = 0.3
+    min_duration: float = 0.1
+    blend: float = 0.1
+    weight_scale: float = 4.0
+    floor_window: float = 2.0
+    use_source_contacts: bool = True
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """The IK solve, frame by frame.
+
+    Attributes:
+        backend: ``"mink"`` (MuJoCo model) or ``"placo"`` (URDF export of the same model).
+        qp_solver: QP solver that mink hands the problem to.
+        max_iters: Cap on IK iterations per frame.
+        first_frame_iters: Cap for the first frame, solved from the rest pose.
+        step_tol: A frame is converged once its largest joint step is below this [rad]...
+        rel_tol: ...or once an iteration improves the targets' weighted error by less than this fraction.
+        damping: Levenberg-Marquardt damping of the tasks.
+        velocity_limit_scale: Fraction of the official joint velocity limits to enforce (<= 1).
+        collision: Avoid self-collision (arm-torso, arm-arm, leg-leg, hand-head).
+        floor: Keep every collision geom above the floor plane.
+        collision_margin: Distance kept between geoms that must not touch [m].
+        collision_detection: Geom pairs closer than this enter the QP [m]; it must exceed the distance a
+            fist covers in one frame, or a fast punch passes through before the limit sees it.
+        max_step: Trust region: the largest joint change in one QP iteration [rad] (0 disables it).
+        posture_cost: Cost of the weak pull towards the rest posture [1/rad].
+        lm_damping: Levenberg-Marquardt damping of each target (grows with its error; slows convergence).
+        extrapolate: Warm-start each frame at the constant-velocity prediction from the two before it.
+    """
+
+    backend: Literal["mink", "placo"] = "mink"
+    qp_solver: str = "daqp"
+    max_iters: int = 8
+    first_frame_iters: int = 200
+    step_tol: float = 2e-3
+    rel_tol: float = 0.2
+    damping: float = 1e-3
+    velocity_limit_scale: float = 1.0
+    collision: bool = True
+    floor: bool = True
+    collision_margin: float = 0.002
+    collision_detection: float = 0.05
+    max_step: float = 0.1
+    posture_cost: float = 0.02
+    lm_damping: float = 0.0
+    extrapolate: bool = True
+
+
+@dataclass(frozen=True)
+class PostConfig:
+    """Post-processing of the solved trajectory.
+
+    Attributes:
+        fps: Output frame rate [Hz].
+        smoothing_sigma: Standard deviation of the Gaussian smoothing of joint trajectories [s]
+            (0 disables it). A non-negative kernel keeps joint ranges and velocity limits (see post.py).
+    """
+
+    fps: float = 50.0
+    smoothing_sigma: float = 0.01
+
+
+@dataclass(frozen=True)
+class CollisionConfig:
+    """Which body groups must keep apart (self-collision avoidance in the IK).
+
+    With no pairs given, the IK avoids every self-collision pair of the robot model (the same pairs that
+    validation checks), with the sole contact points standing in for the feet only against the floor.
+
+    Attributes:
+        groups: Group name -> robot body names whose collision geoms form the group.
+        pairs: Pairs of group names that must not interpenetrate.
+    """
+
+    groups: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    pairs: tuple[tuple[str, str], ...] = ()
+
+    def body_pairs(self) -> list[tuple[tuple[str, ...], tuple[str, ...]]]:
+        """The pairs as body-name lists; an unknown group name is a ValueError listing the groups."""
+        out = []
+        for a, b in self.pairs:
+            for g in (a, b):
+                if g not in self.groups:
+                    raise ValueError(f"collision.pairs: no group {g!r}; groups: {', '.join(self.groups)}")
+            out.append((self.groups[a], self.groups[b]))
+        return out
+
+
+@dataclass(frozen=True)
+class RetargetConfig:
+    """Everything that decides a retargeting result; saved beside every output."""
+
+    robot: str = "g1"
+    points: dict[str, str] = field(default_factory=dict)
+    tasks: dict[str, TaskWeight] = field(default_factory=dict)
+    stance: StanceConfig = field(default_factory=StanceConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    post: PostConfig = field(default_factory=PostConfig)
+    collision: CollisionConfig = field(default_factory=CollisionConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def digest(self) -> str:
+        """sha256 of the resolved config (canonical JSON)."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def replace(self, **changes: Any) -> RetargetConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def _check_keys(layer: dict[str, Any], cls: type, *, path: str, prefix: str = "") -> None:
+    """Raise an InputError for any key of ``layer`` that ``cls`` has no field for."""
+    hints = typing.get_type_hints(cls)
+    for key, value in layer.items():
+        where = f"{prefix}{key}"
+        if key not in hints:
+            raise InputError(
+                f"unknown key {where!r}; valid keys here: {', '.join(sorted(hints))}", path=path, where=where
+            )
+        hint = hints[key]
+        if dataclasses.is_dataclass(hint):
+            if not isinstance(value, dict):
+                raise InputError(f"{where!r} must be a table", path=path, where=where)
+            _check_keys(value, hint, path=path, prefix=f"{where}.")  # type: ignore[arg-type]
+        elif typing.get_origin(hint) is dict:
+            if not isinstance(value, dict):
+                raise InputError(f"{where!r} must be a table", path=path, where=where)
+            item = typing.get_args(hint)[1]
+            for name, sub in value.items():
+                if dataclasses.is_dataclass(item):
+                    if not isinstance(sub, dict):
+                        raise InputError(
+                            f"'{where}.{name}' must be a table", path=path, where=f"{where}.{name}"
+                        )
+                    _check_keys(sub, item, path=path, prefix=f"{where}.{name}.")  # type: ignore[arg-type]
+                elif typing.get_origin(item) is tuple:
+                    if not isinstance(sub, list) or not all(isinstance(x, str) for x in sub):
+                        raise InputError(
+                            f"'{where}.{name}' must be a list of names", path=path, where=f"{where}.{name}"
+                        )
+                elif not isinstance(sub, str):
+                    raise InputError(f"'{where}.{name}' must be a string", path=path, where=f"{where}.{name}")
+
+
+def _merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in top.items():
+        out[key] = (
+            _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+        )
+    return out
+
+
+def _build(cls: type, values: dict[str, Any], *, path: str, prefix: str = "") -> Any:
+    hints = typing.get_type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for key, value in values.items():
+        hint = hints[key]
+        where = f"{prefix}{key}"
+        if dataclasses.is_dataclass(hint):
+            kwargs[key] = _build(hint, value, path=path, prefix=f"{where}.")  # type: ignore[arg-type]
+        elif typing.get_origin(hint) is dict:
+            item = typing.get_args(hint)[1]
+            if dataclasses.is_dataclass(item):
+                item_cls = typing.cast(type, item)
+                kwargs[key] = {
+                    n: _build(item_cls, v, path=path, prefix=f"{where}.{n}.") for n, v in value.items()
+                }
+            elif typing.get_origin(item) is tuple:
+                kwargs[key] = {n: tuple(str(x) for x in v) for n, v in value.items()}
+            else:
+                kwargs[key] = dict(value)
+        else:
+            kwargs[key] = _coerce(hint, value, path=path, where=where)
+    return cls(**kwargs)
+
+
+def _coerce(hint: Any, value: Any, *, path: str, where: str) -> Any:
+    origin = typing.get_origin(hint)
+    if origin is Literal:
+        allowed = typing.get_args(hint)
+        if value not in allowed:
+            raise InputError(
+                f"expected one of {', '.join(map(repr, allowed))}, got {value!r}", path=path, where=where
+            )
+        return value
+    if origin is tuple and typing.get_args(hint)[-1] is Ellipsis:
+        # A variable-length tuple: of names, or of fixed-size tuples of names (e.g. collision pairs).
+        inner = typing.get_args(hint)[0]
+        if not isinstance(value, list | tuple):
+            raise InputError(f"expected a list, got {value!r}", path=path, where=where)
+        return tuple(_coerce(inner, v, path=path, where=f"{where}[{i}]") for i, v in enumerate(value))
+    if origin is tuple and all(a is str for a in typing.get_args(hint)):
+        n = len(typing.get_args(hint))
+        if (
+            not isinstance(value, list | tuple)
+            or len(value) != n
+            or not all(isinstance(v, str) for v in value)
+        ):
+            raise InputError(f"expected a list of {n} names, got {value!r}", path=path, where=where)
+        return tuple(value)
+    if origin is tuple:
+        n = len(typing.get_args(hint))
+        if not isinstance(value, list | tuple) or len(value) != n:
+            raise InputError(f"expected a list of {n} numbers, got {value!r}", path=path, where=where)
+        return tuple(float(v) for v in value)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise InputError(f"expected true or false, got {value!r}", path=path, where=where)
+        return value
+    if hint in (int, float):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"expected a number, got {value!r}", path=path, where=where)
+        return hint(value)
+    if hint is str or (isinstance(hint, types.UnionType) and str in typing.get_args(hint)):
+        return str(value)
+    return value
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with path.open("rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML: {exc}", path=path) from None
+
+
+def load_config(
+    *, family: str | None = None, user_file: str | Path | None = None, robot: str = "g1"
+) -> RetargetConfig:
+    """The resolved retargeting config for ``robot`` and a skeleton ``family``, with the user's overrides.
+
+    Raises:
+        InputError: A layer is not TOML, or names a key that the config does not have.
+    """
+    layers: list[Path] = [data.path("retarget", f"{robot}.toml")]
+    if family is not None:
+        fam = data.path("retarget", "families", f"{family}.toml")
+        if fam.is_file():
+            layers.append(fam)
+    if user_file is not None:
+        user = Path(user_file)
+        if not user.is_file():
+            raise InputError("config file not found", path=user)
+        layers.append(user)
+    merged: dict[str, Any] = {}
+    for layer_path in layers:
+        layer = _read_toml(layer_path)
+        _check_keys(layer, RetargetConfig, path=str(layer_path))
+        merged = _merge(merged, layer)
+    return _build(RetargetConfig, merged, path=str(layers[-1]))

@@ -1,0 +1,1 @@
+"""Stage I/II: the motion tracker and skill distillation (later issues)."""

@@ -1,0 +1,1 @@
+"""Stage III: the residual latent boxing policy and latent-space NFSP (later issues)."""
