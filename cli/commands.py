@@ -101,6 +101,70 @@ class RobotCmd:
         return self.action.run()
 
 
+@dataclass(frozen=True)
+class Retarget:
+    """Retarget mocap clips (.bvh, .mvnx, or folders of them) to the G1; one .npz and report per clip."""
+
+    inputs: tyro.conf.Positional[tuple[Path, ...]]
+    """Files or folders of .bvh / .mvnx clips."""
+    out: Annotated[Path, tyro.conf.arg(aliases=["-o"])] = Path("out/retarget")
+    """Output folder."""
+    fps: float = 50.0
+    """Output frame rate [Hz]."""
+    mirror: bool = False
+    """Also write the robot-side left/right mirror of each clip (<stem>_mirror.npz)."""
+    jobs: int = 1
+    """Worker processes."""
+    solver: Literal["mink", "placo"] = "mink"
+    """IK backend."""
+    config: Path | None = None
+    """A TOML file layered over the shipped mapping config (weights, offsets, thresholds by name)."""
+    executor: Literal["local", "ray"] = "local"
+    """Run the batch in local processes or as tasks on a Ray cluster."""
+    unit: str | None = None
+    """Force the source length unit."""
+    up: str | None = None
+    """Force the source up axis."""
+    name_map: Path | None = None
+    """A TOML name map for a skeleton that no shipped family recognises."""
+    force: bool = False
+    """Redo clips whose outputs are up to date."""
+
+    def run(self) -> int:
+        from tqdm import tqdm
+
+        from robostriker.cli.render import retarget_summary_text
+        from robostriker.retarget.run import RetargetOptions, find_sources, run_batch
+
+        sources = find_sources(self.inputs)
+        options = RetargetOptions(
+            fps=self.fps,
+            mirror=self.mirror,
+            solver=self.solver,
+            config_file=self.config,
+            unit=self.unit,
+            up=self.up,
+            name_map=self.name_map,
+            force=self.force,
+        )
+        with tqdm(total=len(sources), unit="clip", desc="retarget", disable=len(sources) < 2) as bar:
+            outcomes = run_batch(
+                sources,
+                self.out,
+                options,
+                jobs=self.jobs,
+                executor=self.executor,
+                progress=lambda _: bar.update(),
+            )
+        sys.stdout.write(retarget_summary_text(outcomes) + "\n")
+        failed = [o for o in outcomes if o.status == "failed"]
+        for o in failed:
+            sys.stderr.write(f"error: {o.error}\n")
+        return 1 if failed else 0
+
+
 Command = (
-    Annotated[Inspect, tyro.conf.subcommand("inspect")] | Annotated[RobotCmd, tyro.conf.subcommand("robot")]
+    Annotated[Inspect, tyro.conf.subcommand("inspect")]
+    | Annotated[Retarget, tyro.conf.subcommand("retarget")]
+    | Annotated[RobotCmd, tyro.conf.subcommand("robot")]
 )

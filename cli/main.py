@@ -42,7 +42,7 @@ def _split_global_flags(argv: Sequence[str]) -> tuple[list[str], bool, int]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit status."""
     args, debug, verbosity = _split_global_flags(sys.argv[1:] if argv is None else argv)
-    level = logging.DEBUG if debug or verbosity > 0 else logging.WARNING if verbosity < 0 else logging.INFO
+    level = logging.DEBUG if debug or verbosity > 1 else logging.INFO if verbosity == 1 else logging.WARNING
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     cmd = tyro.cli(
         commands.Command,

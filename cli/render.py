@@ -33,7 +33,10 @@ def key_values(title: str, rows: Mapping[str, Any]) -> Table:
 def records(title: str, columns: Sequence[str], rows: Sequence[Sequence[Any]]) -> Table:
     table = Table(title=title, title_justify="left")
     for c in columns:
-        table.add_column(c, justify="left" if c in (columns[0],) else "right")
+        if c == columns[0]:
+            table.add_column(c, justify="left", no_wrap=True)
+        else:
+            table.add_column(c, justify="right")
     for row in rows:
         table.add_row(*(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row))
     return table
@@ -59,3 +62,40 @@ def robot_info_text(info: Mapping[str, Any]) -> str:
         for j in info["joints"]
     ]
     return to_text(summary, records("joints (MuJoCo order)", cols, rows))
+
+
+def retarget_summary_text(outcomes: Sequence[Any]) -> str:
+    """The end-of-batch table of `robostriker retarget`: one row per clip, the key quality figures."""
+    cols = [
+        "clip",
+        "status",
+        "frames",
+        "fist err [mm]",
+        "skate [mm/s]",
+        "sole h [mm]",
+        "ground pen [mm]",
+        "self pen [mm]",
+        "vel/limit",
+        "time [s]",
+    ]
+    rows = []
+    for o in outcomes:
+        m = o.metrics
+        if o.status == "failed" or not m:
+            rows.append([o.source.name, o.status, "-", "-", "-", "-", "-", "-", "-", f"{o.seconds:.1f}"])
+            continue
+        rows.append(
+            [
+                o.source.name,
+                o.status,
+                m.get("frames", "-"),
+                1e3 * m.get("fist_error_median_m", float("nan")),
+                1e3 * m.get("stance_skating_mean_mps", float("nan")),
+                1e3 * m.get("stance_sole_height_median_m", float("nan")),
+                1e3 * m.get("ground_penetration_m", float("nan")),
+                1e3 * m.get("self_penetration_max_m", float("nan")),
+                m.get("peak_joint_velocity_ratio", float("nan")),
+                f"{o.seconds:.1f}",
+            ]
+        )
+    return to_text(records("retarget", cols, rows))

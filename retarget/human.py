@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from robostriker.mocap import rotations as rot
-from robostriker.mocap.motion import Motion, forward_kinematics
+from robostriker.mocap.load import LoadedClip
+from robostriker.mocap.normalize import rest_positions
 from robostriker.retarget.targets import SIDES, rest_foot_pitch
 
 FloatArray = NDArray[np.float64]
@@ -25,7 +25,8 @@ class HumanInput:
 
     Attributes:
         fps: Frame rate [Hz].
-        pos_w: Canonical joint -> (T, 3) world positions [m].
+        pos_w: Canonical joint -> (T, 3) world positions [m] (end points such as ``left_hand_end`` too,
+            where the skeleton has them).
         lengths: Segment lengths of the rest skeleton [m] (``left_thigh`` is hip to knee, ...).
         foot_pitch: Side -> rest pitch of the ankle-to-toe line below the sole plane [rad].
         ankle_drop: Side -> height of the ankle above the toe joint with the foot flat [m].
@@ -55,66 +56,33 @@ class HumanInput:
         return np.stack(cols, axis=1)
 
 
-def rest_positions(motion: Motion) -> FloatArray:
-    """(J, 3) joint positions of the rest skeleton (identity rotations, offsets only) [m]."""
-    sk = motion.skeleton
-    local_pos = sk.offsets[None].astype(np.float64)
-    local_quat = rot.identity(1, sk.num_joints)
-    pos, _ = forward_kinematics(sk.parents, local_pos, local_quat)
-    return pos[0]
+def human_input_from_clip(clip: LoadedClip) -> HumanInput:
+    """The retargeter's view of a clip loaded with :func:`robostriker.mocap.load.load_motion`.
 
-
-def chain_length(motion: Motion, a: int, b: int) -> float:
-    """Length of the rest-skeleton path from joint ``a`` down to its descendant ``b`` [m]."""
-    sk = motion.skeleton
-    total = 0.0
-    j = b
-    while j != a:
-        if j < 0:
-            raise ValueError(f"joint {sk.names[b]!r} does not descend from {sk.names[a]!r}")
-        total += float(np.linalg.norm(sk.offsets[j]))
-        j = int(sk.parents[j])
-    return total
-
-
-def build_human_input(
-    motion: Motion,
-    canonical: dict[str, int],
-    *,
-    height: float,
-) -> HumanInput:
-    """Gather the retargeter's view of a normalised clip.
-
-    Args:
-        motion: A normalised motion (metres, Z-up).
-        canonical: Canonical joint name -> joint index in ``motion.skeleton`` (end points included where
-            the skeleton has them, e.g. ``left_hand_end``).
-        height: Estimated standing height [m].
+    Raises:
+        ValueError: The clip is not normalised (metres, Z-up).
     """
+    motion = clip.motion
+    if not motion.meta.normalized:
+        raise ValueError(f"clip: {clip.path} must be loaded with normalize=True (metres, world Z-up)")
+    joints = dict(clip.skeleton_map.joints)
     pos_w, _ = motion.global_transforms()
-    out = {name: pos_w[:, idx] for name, idx in canonical.items()}
-    rest = rest_positions(motion)
-    lengths: dict[str, float] = {}
+    # Rest offsets are in metres once normalised; only lengths and angles are read from the rest pose,
+    # so the direction the rest pose faces does not matter.
+    rest = rest_positions(motion.skeleton)
     pitch: dict[str, float] = {}
     drop: dict[str, float] = {}
     for s in SIDES:
-        c = {
-            k: canonical[f"{s}_{k}"] for k in ("thigh", "shin", "foot", "toe", "upper_arm", "forearm", "hand")
-        }
-        lengths[f"{s}_thigh"] = chain_length(motion, c["thigh"], c["shin"])
-        lengths[f"{s}_shin"] = chain_length(motion, c["shin"], c["foot"])
-        lengths[f"{s}_upper_arm"] = chain_length(motion, c["upper_arm"], c["forearm"])
-        lengths[f"{s}_forearm"] = chain_length(motion, c["forearm"], c["hand"])
-        hip, ankle, toe = rest[c["thigh"]], rest[c["foot"]], rest[c["toe"]]
+        hip, ankle, toe = (rest[joints[f"{s}_{k}"]] for k in ("thigh", "foot", "toe"))
         pitch[s] = rest_foot_pitch(hip, ankle, toe)
-        leg_down = (ankle - hip) / max(np.linalg.norm(ankle - hip), 1e-9)
+        leg_down = (ankle - hip) / max(float(np.linalg.norm(ankle - hip)), 1e-9)
         drop[s] = float(max(0.0, np.dot(toe - ankle, leg_down)))
     return HumanInput(
         fps=float(motion.fps),
-        pos_w=out,
-        lengths=lengths,
+        pos_w={name: pos_w[:, idx] for name, idx in joints.items()},
+        lengths=dict(clip.segment_lengths),
         foot_pitch=pitch,
         ankle_drop=drop,
         foot_contacts=motion.meta.foot_contacts,
-        height=float(height),
+        height=float(clip.height_m),
     )

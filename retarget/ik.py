@@ -37,11 +37,13 @@ class IKResult:
         qpos: (T, nq) configurations (free-joint position, wxyz quaternion, then joint angles).
         iterations: (T,) IK iterations spent on each frame.
         solve_time: Wall time of the IK loop [s].
+        relaxed_steps: QP steps that had to drop a limit because the limits contradicted each other.
     """
 
     qpos: FloatArray
     iterations: NDArray[np.int64]
     solve_time: float
+    relaxed_steps: int = 0
 
 
 def geoms_of_bodies(model: mujoco.MjModel, bodies: Sequence[str]) -> list[int]:
@@ -191,6 +193,34 @@ class MinkRetargeter:
             total += float(e @ e)
         return total
 
+    def _solve_step(self, dt: float) -> FloatArray:
+        """One QP step; if the limits contradict each other, relax them in a fixed order and count it.
+
+        The limits can conflict on bad data (a root that teleports, a pose the robot cannot reach
+        without overlap): then pushing overlapping geoms apart is dropped first, then collision
+        avoidance for this step, then the velocity band. Joint ranges are never relaxed.
+        """
+        limit_sets = [self.limits]
+        if self.collision is not None:
+            limit_sets.append([lim for lim in self.limits if lim is not self.collision])
+        limit_sets.append([lim for lim in limit_sets[-1] if lim is not self.velocity_limit])
+        for k, limits in enumerate(limit_sets):
+            try:
+                v = mink.solve_ik(
+                    self.configuration,
+                    self._task_list,
+                    dt,
+                    self.config.qp_solver,
+                    damping=self.config.damping,
+                    limits=limits,
+                )
+            except mink.NoSolutionFound:
+                continue
+            if k:
+                self.relaxed_steps += 1
+            return np.asarray(v)
+        raise mink.NoSolutionFound(self.config.qp_solver)
+
     def _iterate(self, max_iters: int) -> int:
         # The QP variable is a displacement. mink's collision limit divides its bound by dt (a velocity
         # damper), which at dt = 1/120 s lets a geom close 120 times its gap in one step. With dt = 1 every
@@ -198,14 +228,7 @@ class MinkRetargeter:
         dt = 1.0
         error = self._error()
         for it in range(1, max_iters + 1):
-            v = mink.solve_ik(
-                self.configuration,
-                self._task_list,
-                dt,
-                self.config.qp_solver,
-                damping=self.config.damping,
-                limits=self.limits,
-            )
+            v = self._solve_step(dt)
             self.configuration.integrate_inplace(v, dt)
             # Stop once the targets' error stops improving: further steps only settle joints that no
             # target depends on (wrist roll, the arm's null space) and cost time for nothing.
@@ -237,6 +260,7 @@ class MinkRetargeter:
         iters = np.empty(T, dtype=np.int64)
         self.configuration.update(np.asarray(q_init, dtype=np.float64))
         self._cost_scale: dict[str, float] = {}
+        self.relaxed_steps = 0
         packed = self._pack_targets(targets)
         start = time.perf_counter()
         prev: FloatArray | None = None
@@ -257,4 +281,4 @@ class MinkRetargeter:
             prev = qpos[t]
         elapsed = time.perf_counter() - start
         logger.debug("IK: %d frames in %.2f s (%.1f iterations/frame)", T, elapsed, iters.mean())
-        return IKResult(qpos=qpos, iterations=iters, solve_time=elapsed)
+        return IKResult(qpos=qpos, iterations=iters, solve_time=elapsed, relaxed_steps=self.relaxed_steps)

@@ -122,13 +122,13 @@ def clip_metrics(
     viol = np.maximum(np.maximum(q - np.asarray(hi), np.asarray(lo) - q), 0.0)
     out["joint_limit_violation_rad"] = float(viol.max()) if viol.size else 0.0
     out["joint_limit_violation_frames"] = int(np.count_nonzero(viol.max(axis=1) > 1e-6)) if viol.size else 0
-    if T > 1:
-        qd = np.abs(np.gradient(q, 1.0 / fps, axis=0))
-        ratio = qd / np.asarray(vmax)
-        j = int(np.unravel_index(np.argmax(ratio), ratio.shape)[1])
-        out["peak_joint_velocity_ratio"] = float(ratio.max())
-        out["peak_joint_velocity_joint"] = names[j]
-        out["peak_joint_velocity_radps"] = float(qd.max())
+    # A single frame has no velocity; report zeros rather than leave the keys out.
+    qd = np.abs(np.gradient(q, 1.0 / fps, axis=0)) if T > 1 else np.zeros_like(q)
+    ratio = qd / np.asarray(vmax)
+    j = int(np.unravel_index(np.argmax(ratio), ratio.shape)[1])
+    out["peak_joint_velocity_ratio"] = float(ratio.max())
+    out["peak_joint_velocity_joint"] = names[j]
+    out["peak_joint_velocity_radps"] = float(qd.max())
     out["self_penetration_max_m"] = float(self_depth.max())
     out["self_penetration_frames_frac"] = float(np.mean(self_depth > SELF_PENETRATION_TOL))
     return out

@@ -14,7 +14,6 @@ import tempfile
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -36,7 +35,9 @@ def write_npz(
                     if arr.dtype == object:
                         raise ValueError(f"arrays[{key!r}]: object arrays need pickle and are not allowed")
                     buf = io.BytesIO()
-                    np.lib.format.write_array(buf, np.ascontiguousarray(arr), allow_pickle=False)
+                    # np.ascontiguousarray would turn a 0-d array into shape (1,); copy only when needed instead.
+                    arr = arr if arr.flags.c_contiguous else arr.copy(order="C")
+                    np.lib.format.write_array(buf, arr, allow_pickle=False)
                     info = zipfile.ZipInfo(f"{key}.npy", date_time=_EPOCH)
                     info.compress_type = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
                     info.external_attr = 0o644 << 16

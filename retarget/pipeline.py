@@ -239,6 +239,7 @@ def retarget_human(
             "scale_arm_right": targets.scale.arm_right,
             "height_lift_m": lift,
             "ik_iterations_mean": float(ik.iterations.mean()),
+            "ik_relaxed_steps": ik.relaxed_steps,
             "ik_time_s": ik.solve_time,
             "ik_frames_per_s": human.num_frames / max(ik.solve_time, 1e-9),
             "prepare_time_s": t_prep - t_start,

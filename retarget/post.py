@@ -28,7 +28,8 @@ def smooth_qpos(qpos: FloatArray, *, fps: float, sigma: float) -> FloatArray:
     """
     out = np.array(qpos, dtype=np.float64, copy=True)
     s = sigma * fps
-    if s <= 0 or len(out) < 3:
+    # A kernel narrower than a thousandth of a frame is the identity (and scipy divides by sigma^2).
+    if s < 1e-3 or len(out) < 3:
         return out
     out[:, 3:7] = rot.make_continuous(out[:, 3:7])
     # mode="nearest" pads with the end frames, which keeps every output a convex combination of frames.
@@ -46,11 +47,7 @@ def resample_qpos(qpos: FloatArray, *, fps_in: float, fps_out: float) -> FloatAr
     T = len(qpos)
     if T == 1 or fps_in == fps_out:
         return np.array(qpos, dtype=np.float64, copy=True)
-    duration = (T - 1) / fps_in
-    n = int(np.floor(duration * fps_out + 1e-9)) + 1
-    t = np.arange(n) / fps_out * fps_in
-    i0 = np.minimum(np.floor(t).astype(np.int64), T - 2)
-    w = t - i0
+    i0, w = resample_grid(T, fps_in=fps_in, fps_out=fps_out)
     out = (1 - w)[:, None] * qpos[i0] + w[:, None] * qpos[i0 + 1]
     quat = rot.make_continuous(qpos[:, 3:7])
     out[:, 3:7] = rot.slerp(quat[i0], quat[i0 + 1], w)
@@ -98,8 +95,15 @@ def resample_positions(x: FloatArray, *, fps_in: float, fps_out: float) -> Float
     T = len(x)
     if T == 1 or fps_in == fps_out:
         return np.array(x, dtype=np.float64, copy=True)
+    i0, w = resample_grid(T, fps_in=fps_in, fps_out=fps_out)
+    w = w.reshape(-1, *([1] * (x.ndim - 1)))
+    return (1 - w) * x[i0] + w * x[i0 + 1]
+
+
+def resample_grid(T: int, *, fps_in: float, fps_out: float) -> tuple[NDArray[np.int64], FloatArray]:
+    """Source index and weight of each output frame: frame k at t = k / fps_out lies between source
+    frames i0 and i0 + 1 with weight w on the latter. Frames run to the last whole output period."""
     n = int(np.floor((T - 1) / fps_in * fps_out + 1e-9)) + 1
     t = np.arange(n) / fps_out * fps_in
-    i0 = np.minimum(np.floor(t).astype(np.int64), T - 2)
-    w = (t - i0).reshape(-1, *([1] * (x.ndim - 1)))
-    return (1 - w) * x[i0] + w * x[i0 + 1]
+    i0 = np.minimum(np.floor(t + 1e-9).astype(np.int64), T - 2)
+    return i0, np.clip(t - i0, 0.0, 1.0)

@@ -78,3 +78,57 @@ def rest_geometry(model: mujoco.MjModel, refs: list[str], *, root: str = "body:p
         pos_b[ref] = root_rot.T @ (p - root_pos)
         rot_b[ref] = root_rot.T @ r
     return RestGeometry(pos_b=pos_b, rot_b=rot_b)
+
+
+class PointJacobians:
+    """World-frame Jacobians of points fixed to bodies, many points at once.
+
+    This is the quantity ``mujoco.mj_jac`` returns, read from the same data (the com-based dof axes
+    ``data.cdof`` and the subtree centres of mass, both valid after ``mj_comPos``), but vectorised over
+    points: the IK needs tens of point Jacobians per iteration (targets, floor points, collision
+    points), and one array expression is far cheaper than a Python loop of C calls.
+
+    Args:
+        model: The MuJoCo model.
+    """
+
+    def __init__(self, model: mujoco.MjModel):
+        # mask[b, d] is 1 where dof d moves body b, i.e. d belongs to b or to one of its ancestors.
+        mask = np.zeros((model.nbody, model.nv))
+        for b in range(model.nbody):
+            a = b
+            while a > 0:
+                adr, num = int(model.body_dofadr[a]), int(model.body_dofnum[a])
+                mask[b, adr : adr + num] = 1.0
+                a = int(model.body_parentid[a])
+        self._mask = mask
+        self._root = np.asarray(model.body_rootid, dtype=np.int64)
+
+    def translation(self, data: mujoco.MjData, bodies: NDArray[np.int64], points_w: FloatArray) -> FloatArray:
+        """(P, 3, nv) Jacobians of world points rigidly attached to ``bodies`` (P,) [m per unit of qvel].
+
+        Args:
+            data: Data after ``mj_kinematics`` and ``mj_comPos``.
+            bodies: (P,) body id of each point.
+            points_w: (P, 3) world positions of the points [m].
+        """
+        axis = data.cdof[:, :3]  # (nv, 3) rotation axis of each dof
+        lin = data.cdof[:, 3:]  # (nv, 3) linear velocity of the subtree com per unit dof velocity
+        o = points_w - data.subtree_com[self._root[bodies]]  # (P, 3) offsets from the com reference
+        mask = self._mask[bodies]  # (P, nv)
+        # lin + axis x offset, component by component (np.cross is slow on small arrays).
+        jx = lin[:, 0] + axis[:, 1] * o[:, 2:3] - axis[:, 2] * o[:, 1:2]
+        jy = lin[:, 1] + axis[:, 2] * o[:, 0:1] - axis[:, 0] * o[:, 2:3]
+        jz = lin[:, 2] + axis[:, 0] * o[:, 1:2] - axis[:, 1] * o[:, 0:1]
+        return np.stack((jx, jy, jz), axis=1) * mask[:, None, :]
+
+    def height(self, data: mujoco.MjData, bodies: NDArray[np.int64], points_w: FloatArray) -> FloatArray:
+        """(P, nv) Jacobians of the world z coordinate of points attached to ``bodies`` (see :meth:`translation`)."""
+        axis = data.cdof[:, :3]
+        o = points_w - data.subtree_com[self._root[bodies]]
+        jz = data.cdof[:, 5] + axis[:, 0] * o[:, 1:2] - axis[:, 1] * o[:, 0:1]
+        return jz * self._mask[bodies]
+
+    def rotation(self, data: mujoco.MjData, bodies: NDArray[np.int64]) -> FloatArray:
+        """(B, 3, nv) angular-velocity Jacobians of ``bodies`` in the world frame [rad per unit of qvel]."""
+        return data.cdof[:, :3].T[None, :, :] * self._mask[bodies][:, None, :]

@@ -13,6 +13,9 @@ echo
 echo "== robostriker robot info g1"
 $rs robot info g1
 echo
+echo "== robostriker retarget data/samples/boxing_sample.bvh --mirror"
+$rs retarget data/samples/boxing_sample.bvh -o "$out/retarget" --mirror
+echo
 echo "== robostriker robot export g1 (MJCF and URDF)"
 $rs robot export g1 --format mjcf -o "$out/robot"
 $rs robot export g1 --format urdf -o "$out/robot"
