@@ -46,7 +46,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_mocap.py
 
 constraints: $(STAMP)
-	$(PY) -m pip freeze --exclude-editable | sort -f > constraints.txt.new && mv constraints.txt.new constraints.txt
+	{ head -2 constraints.txt; $(PY) -m pip freeze --exclude-editable | grep -v -i "^robostriker" | sort -f; } > constraints.txt.new && mv constraints.txt.new constraints.txt
 
 clean:
 	rm -rf $(VENV) out build .pytest_cache .mypy_cache .ruff_cache

@@ -53,9 +53,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         return int(cmd.run() or 0)
-    except (InputError, ValueError) as exc:
+    except (InputError, ValueError, RuntimeError) as exc:
         # Library functions raise ValueError (InputError is one) for anything the user can fix: a bad
-        # file, an unknown name, an option out of range. Their messages already say where and what.
+        # file, an unknown name, an option out of range; RuntimeError for a missing system facility
+        # (no GL backend for rendering). Their messages already say where and what.
         if debug:
             raise
         print(f"error: {exc}", file=sys.stderr)

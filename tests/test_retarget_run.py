@@ -142,7 +142,15 @@ def test_inputs_must_exist_and_be_mocap(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="no such file"):
         find_sources([tmp_path / "missing.bvh"])
     (tmp_path / "notes.txt").write_text("x")
-    with pytest.raises(InputError, match="expected a .bvh or .mvnx"):
+    with pytest.raises(InputError, match=r"expected a \.bvh or \.mvnx"):
         find_sources([tmp_path / "notes.txt"])
-    with pytest.raises(InputError, match="no .bvh or .mvnx files"):
+    with pytest.raises(InputError, match=r"no \.bvh or \.mvnx files"):
         find_sources([tmp_path])
+
+
+def test_plot_command_writes_a_png(retargeted: Path, tmp_path: Path) -> None:
+    from robostriker.cli.main import main
+
+    out = tmp_path / "clip.png"
+    assert main(["plot", str(retargeted / "jab.npz"), "-o", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
