@@ -14,6 +14,7 @@ from typing import Annotated, Literal
 
 import tyro
 
+from robostriker.cli.clip_commands import Export, Import, Plot, Render, Validate
 from robostriker.cli.library_commands import LibraryCmd
 
 
@@ -165,60 +166,12 @@ class Retarget:
         return 1 if failed else 0
 
 
-@dataclass(frozen=True)
-class Render:
-    """Render a robot clip as an MP4: the G1 replaying it next to the source skeleton (MuJoCo offscreen)."""
-
-    clip: tyro.conf.Positional[Path]
-    """A robot clip (.npz) written by `robostriker retarget`."""
-    out: Annotated[Path, tyro.conf.arg(aliases=["-o"])] = Path("out/clip.mp4")
-    """Output MP4 file."""
-    width: int = 640
-    """Frame width [px] (even)."""
-    height: int = 480
-    """Frame height [px] (even)."""
-    fps: float | None = None
-    """Video rate [Hz] (default: the clip's, at most 25)."""
-    human: bool = True
-    """Draw the source skeleton beside the robot."""
-
-    def run(self) -> int:
-        from robostriker.retarget.clip import load_clip
-        from robostriker.retarget.render import render_clip
-
-        path = render_clip(
-            load_clip(self.clip),
-            self.out,
-            width=self.width,
-            height=self.height,
-            fps=self.fps,
-            show_human=self.human,
-        )
-        sys.stdout.write(f"{path}\n")
-        return 0
-
-
-@dataclass(frozen=True)
-class Plot:
-    """Plot a robot clip's foot heights, contacts, fist speeds and joint speeds against their limits (PNG)."""
-
-    clip: tyro.conf.Positional[Path]
-    """A robot clip (.npz) written by `robostriker retarget`."""
-    out: Annotated[Path, tyro.conf.arg(aliases=["-o"])] = Path("out/clip.png")
-    """Output PNG file."""
-
-    def run(self) -> int:
-        from robostriker.retarget.clip import load_clip
-        from robostriker.retarget.plot import plot_clip
-
-        path = plot_clip(load_clip(self.clip), self.out)
-        sys.stdout.write(f"{path}\n")
-        return 0
-
-
 Command = (
     Annotated[Inspect, tyro.conf.subcommand("inspect")]
     | Annotated[Retarget, tyro.conf.subcommand("retarget")]
+    | Annotated[Import, tyro.conf.subcommand("import")]
+    | Annotated[Validate, tyro.conf.subcommand("validate")]
+    | Annotated[Export, tyro.conf.subcommand("export")]
     | Annotated[Render, tyro.conf.subcommand("render")]
     | Annotated[Plot, tyro.conf.subcommand("plot")]
     | Annotated[LibraryCmd, tyro.conf.subcommand("library")]

@@ -38,7 +38,7 @@ class Init:
 
 @dataclass(frozen=True)
 class Add:
-    """Add robot clips (.npz from `robostriker retarget`); all are added or none."""
+    """Add robot clips (ours, or GMR, Unitree CSV, mjlab, BeyondMimic files, imported); all or none."""
 
     dir: tyro.conf.Positional[Path]
     clips: tyro.conf.Positional[tuple[Path, ...]]
@@ -52,12 +52,21 @@ class Add:
     """Validate each clip and store the summary in the manifest."""
 
     def run(self) -> int:
+        import tempfile
+
+        from robostriker.retarget.importers import as_clip_files
         from robostriker.retarget.library import open_library
         from robostriker.retarget.library_stats import entries_table
 
-        entries = open_library(self.dir).add(
-            self.clips, tags=self.tag, split=self.split, replace=self.replace, validate=self.validate
-        )
+        lib = open_library(self.dir)
+        with tempfile.TemporaryDirectory(prefix="robostriker-import-") as scratch:
+            entries = lib.add(
+                as_clip_files(self.clips, scratch),
+                tags=self.tag,
+                split=self.split,
+                replace=self.replace,
+                validate=self.validate,
+            )
         _table("added", entries_table(entries))
         return 0
 
@@ -212,6 +221,26 @@ class Gc:
         return 0
 
 
+@dataclass(frozen=True)
+class Report:
+    """Write a static, self-contained website of the library: a sortable index and one page per clip."""
+
+    dir: tyro.conf.Positional[Path]
+    out: Annotated[Path, tyro.conf.arg(aliases=["-o"])] = Path("out/site")
+    """Output folder (replaced only if empty or an earlier report)."""
+    version: str | None = None
+    """Release to report on (default: the working state)."""
+    video: bool = False
+    """Also render an MP4 per clip (needs an OpenGL backend; slow on the CPU)."""
+
+    def run(self) -> int:
+        from robostriker.retarget.report_site import write_report
+
+        index = write_report(self.dir, self.out, version=self.version, video=self.video)
+        sys.stdout.write(f"{index}\n")
+        return 0
+
+
 LibraryAction = (
     Annotated[Init, tyro.conf.subcommand("init")]
     | Annotated[Add, tyro.conf.subcommand("add")]
@@ -223,12 +252,13 @@ LibraryAction = (
     | Annotated[Stats, tyro.conf.subcommand("stats")]
     | Annotated[Release, tyro.conf.subcommand("release")]
     | Annotated[Gc, tyro.conf.subcommand("gc")]
+    | Annotated[Report, tyro.conf.subcommand("report")]
 )
 
 
 @dataclass(frozen=True)
 class LibraryCmd:
-    """The versioned motion library: init, add, remove, list, log, diff, verify, stats, release, gc."""
+    """The versioned motion library: init, add, remove, list, log, diff, verify, stats, release, report."""
 
     action: LibraryAction
 

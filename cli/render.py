@@ -99,3 +99,13 @@ def retarget_summary_text(outcomes: Sequence[Any]) -> str:
             ]
         )
     return to_text(records("retarget", cols, rows))
+
+
+def import_summary_text(outcomes: Sequence[Any]) -> str:
+    """The end-of-batch table of `robostriker import`."""
+    cols = ["file", "status", "format", "frames", "fps", "detected"]
+    rows = [
+        [o.source.name, o.status, o.format or "-", o.frames or "-", o.fps or "-", o.detail or o.error]
+        for o in outcomes
+    ]
+    return to_text(records("import", cols, rows))

@@ -30,7 +30,6 @@ import logging
 import math
 import os
 import re
-import tempfile
 import warnings
 from dataclasses import dataclass
 from os import PathLike
@@ -40,6 +39,7 @@ from typing import NoReturn
 import numpy as np
 
 from robostriker.mocap import rotations as rot
+from robostriker.mocap.atomic import atomic_write
 from robostriker.mocap.errors import InputError
 from robostriker.mocap.motion import FloatArray, Motion, MotionMeta, Skeleton
 
@@ -864,18 +864,5 @@ def _frame_time_text(motion: Motion) -> str:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and ``os.replace``."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        # mkstemp makes the file private to its owner; give it the mode a plain open() would have.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``text`` to ``path`` atomically (see :mod:`robostriker.mocap.atomic`)."""
+    atomic_write(path, text)

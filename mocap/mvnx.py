@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
-import uuid
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Mapping
 from os import PathLike
@@ -40,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robostriker.mocap import rotations as rot
+from robostriker.mocap.atomic import atomic_path
 from robostriker.mocap.errors import InputError
 from robostriker.mocap.motion import FloatArray, Motion, MotionMeta, Skeleton, local_from_global
 
@@ -859,14 +858,6 @@ def _timecode(frame: int, per_second: int) -> str:
 
 
 def _atomic_write_lines(path: Path, lines: Iterator[str]) -> None:
-    """Write text to a temporary file in the target's folder, then rename it over the target."""
-    # A name of our own (rather than mkstemp's) gives the file the usual permissions.
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
-    stream = tmp.open("x", encoding="utf-8", newline="\n")
-    try:
-        with stream:
-            stream.writelines(lines)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    """Stream text lines to a temporary file beside ``path`` and rename it over ``path``."""
+    with atomic_path(path) as tmp, tmp.open("x", encoding="utf-8", newline="\n") as stream:
+        stream.writelines(lines)

@@ -46,7 +46,11 @@ class StanceConfig:
         speed: ...and slower than this horizontally [m/s].
         min_duration: Shorter stance or swing phases are merged away [s].
         blend: Time over which a foot target eases into and out of its locked pose [s].
-        weight_scale: Factor on a sole's IK weights while it is locked.
+        weight_scale: Factor on a sole's IK weights while it is locked (unless held) and at the end of the
+            blend into a lock.
+        hold: Hold a locked sole exactly (equality constraints in the IK) rather than by its raised weights.
+        lock_window: Width of the window over which a long stance phase's locked pose is averaged [s];
+            phases up to half of it are held at one pose (see contact.py).
         floor_window: Width of the moving window that estimates the human floor height [s].
         use_source_contacts: Use the file's own foot contacts (MVNX footContacts) where present.
     """
@@ -56,6 +60,8 @@ class StanceConfig:
     min_duration: float = 0.1
     blend: float = 0.1
     weight_scale: float = 4.0
+    hold: bool = True
+    lock_window: float = 3.0
     floor_window: float = 2.0
     use_source_contacts: bool = True
 
@@ -70,7 +76,11 @@ class SolverConfig:
         max_iters: Cap on IK iterations per frame.
         first_frame_iters: Cap for the first frame, solved from the rest pose.
         step_tol: A frame is converged once its largest joint step is below this [rad]...
-        rel_tol: ...or once an iteration improves the targets' weighted error by less than this fraction.
+        converge_tol: ...or once an iteration's weighted target rows differ from the
+            linear model's prediction by less than this (squared norm; a fist target with cost 4 is 1e-6
+            away from its prediction at 0.25 mm) [cost units]...
+        rel_tol: ...or once an iteration improves the targets' weighted error by less than this fraction
+            (a step that makes no headway).
         damping: Levenberg-Marquardt damping of the tasks.
         velocity_limit_scale: Fraction of the official joint velocity limits to enforce (<= 1).
         collision: Avoid self-collision (arm-torso, arm-arm, leg-leg, hand-head).
@@ -78,9 +88,25 @@ class SolverConfig:
         collision_margin: Distance kept between geoms that must not touch [m].
         collision_detection: Geom pairs closer than this enter the QP [m]; it must exceed the distance a
             fist covers in one frame, or a fast punch passes through before the limit sees it.
+        floor_detection: Collision-geom points higher than this above the floor are left out of the QP [m];
+            a point that a step takes below the floor from higher up is pushed out by the next step.
+        collision_gain: Fraction of the gap beyond the margin that one IK step may close, in (0, 1].
+        sweep_threshold: A frame in which some joint moves more than this also keeps geom pairs apart
+            halfway from the previous frame, so that no geom passes through another between frames [rad].
+        collision_max_push: Largest separation of an overlapping pair that one IK step asks for [m].
         max_step: Trust region: the largest joint change in one QP iteration [rad] (0 disables it).
         posture_cost: Cost of the weak pull towards the rest posture [1/rad].
+        posture_costs: Joints with their own posture cost, as ``"PATTERN=COST"`` entries (shell-style
+            joint-name patterns; a later entry wins): joints that the targets leave nearly free, which would
+            otherwise swing from frame to frame (a wrist turns a hand out of a collision's way at almost no
+            cost) or settle on whichever of two equivalent solutions the clip happened to reach first (a
+            shoulder's three axes reach most arm poses twice).
+        smooth_cost: Cost of the pull towards the constant-velocity prediction from the two frames before
+            (a cost on joint acceleration) [1/rad]; it keeps joints that the targets barely constrain from
+            jittering while a contact is active.
         lm_damping: Levenberg-Marquardt damping of each target (grows with its error; slows convergence).
+        hold_scale: Factor on the IK weights of a held target (a locked sole): its height and orientation
+            stay weighted while its horizontal position is held exactly.
         extrapolate: Warm-start each frame at the constant-velocity prediction from the two before it.
     """
 
@@ -89,16 +115,24 @@ class SolverConfig:
     max_iters: int = 8
     first_frame_iters: int = 200
     step_tol: float = 2e-3
-    rel_tol: float = 0.2
+    converge_tol: float = 1e-4
+    rel_tol: float = 1e-3
     damping: float = 1e-3
     velocity_limit_scale: float = 1.0
     collision: bool = True
     floor: bool = True
-    collision_margin: float = 0.002
+    collision_margin: float = 0.005
     collision_detection: float = 0.05
+    floor_detection: float = 0.02
+    collision_gain: float = 0.5
+    collision_max_push: float = 0.01
+    sweep_threshold: float = 0.1
     max_step: float = 0.1
     posture_cost: float = 0.02
+    posture_costs: tuple[str, ...] = ()
+    smooth_cost: float = 0.0
     lm_damping: float = 0.0
+    hold_scale: float = 4.0
     extrapolate: bool = True
 
 
@@ -108,12 +142,14 @@ class PostConfig:
 
     Attributes:
         fps: Output frame rate [Hz].
-        smoothing_sigma: Standard deviation of the Gaussian smoothing of joint trajectories [s]
-            (0 disables it). A non-negative kernel keeps joint ranges and velocity limits (see post.py).
+        smoothing_sigma: Standard deviation of the Gaussian smoothing of joint trajectories [s]; off by
+            default, since the IK's velocity band already makes trajectories smooth. A non-negative kernel
+            keeps joint ranges and velocity limits (see post.py), but averaging two collision-free frames
+            can bring a hand into the torso, so contacts are not guaranteed with smoothing on.
     """
 
     fps: float = 50.0
-    smoothing_sigma: float = 0.01
+    smoothing_sigma: float = 0.0
 
 
 @dataclass(frozen=True)

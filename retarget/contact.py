@@ -2,9 +2,14 @@
 
 A foot is in stance when its lowest point is near the floor and it barely moves horizontally; short
 phases are removed so that noise never toggles a contact. While a foot is in stance its robot sole target
-is replaced by one fixed pose on the floor (the foot lock): mean position of the phase, height zero,
-heading only. The target eases into and out of that pose during the neighbouring swing frames, so the
-locked phase itself is exact.
+is replaced by a pose on the floor (the foot lock): height zero, heading only, at the mean position and
+heading of the phase. The target, and the raised IK weight of a locked sole, ease into and out of the
+lock during the neighbouring swing frames, so the locked phase itself is exact and nothing jumps.
+
+A long phase is not held at one pose: its mean would depend on how much of the phase the clip holds, and
+trimming a clip must not move frames far from the cut. The lock at a frame is the mean over the part of
+its phase that lies within ``lock_window / 2`` of it; a phase no longer than that half window (nearly
+every step) is therefore held at exactly one pose, and a longer one follows the foot's slow drift.
 """
 
 from __future__ import annotations
@@ -13,10 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from robostriker.retarget import frames
-from robostriker.retarget.config import StanceConfig
 from scipy.ndimage import minimum_filter1d, uniform_filter1d
 from scipy.spatial.transform import Rotation
+
+from robostriker.retarget import frames
+from robostriker.retarget.config import StanceConfig
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -73,7 +79,9 @@ def detect_stance(
         fps: Frame rate [Hz].
         config: Thresholds.
     """
-    speed = np.linalg.norm(np.gradient(foot_xy, 1.0 / fps, axis=0), axis=1) if len(foot_xy) > 1 else np.zeros(1)
+    speed = (
+        np.linalg.norm(np.gradient(foot_xy, 1.0 / fps, axis=0), axis=1) if len(foot_xy) > 1 else np.zeros(1)
+    )
     stance = (low_z - floor_z < config.height) & (speed < config.speed)
     return remove_short_phases(stance, max(1, round(config.min_duration * fps)))
 
@@ -85,7 +93,8 @@ class LockedFoot:
     Attributes:
         pos_w: (T, 3) sole target positions [m].
         rot_w: (T, 3, 3) sole target orientations.
-        weight: (T,) factor for the sole's IK weights (raised while locked).
+        weight: (T,) factor for the sole's IK weights: raised towards the phases, ``inf`` inside them where
+            the lock is held exactly (see :attr:`StanceConfig.hold`).
     """
 
     pos_w: FloatArray
@@ -93,32 +102,58 @@ class LockedFoot:
     weight: FloatArray
 
 
+def _window_means(x: FloatArray, half: int) -> FloatArray:
+    """Mean of the rows of ``x`` (n, d) over [t - half, t + half] clipped to [0, n), for every t."""
+    n = len(x)
+    csum = np.concatenate((np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)))
+    t = np.arange(n)
+    lo = np.maximum(t - half, 0)
+    hi = np.minimum(t + half + 1, n)
+    return (csum[hi] - csum[lo]) / (hi - lo)[:, None]
+
+
 def lock_foot(
     pos_w: FloatArray, rot_w: FloatArray, stance: BoolArray, *, fps: float, config: StanceConfig
 ) -> LockedFoot:
-    """Replace a sole target by a fixed pose on the floor during each stance phase."""
+    """Replace a sole target by its locked pose on the floor during each stance phase.
+
+    Args:
+        pos_w: (T, 3) sole target positions [m].
+        rot_w: (T, 3, 3) sole target orientations.
+        stance: (T,) stance flags.
+        fps: Frame rate [Hz].
+        config: Lock window, blend time and weight factor.
+    """
     T = len(stance)
     pos = pos_w.copy()
     rot = rot_w.copy()
     weight = np.ones(T)
     blend = max(1, round(config.blend * fps))
+    half = max(0, round(0.5 * config.lock_window * fps))
     for a, b in runs(stance):
-        locked_pos = np.array([*pos_w[a:b, :2].mean(axis=0), 0.0])
         heading = frames.yaw_only(rot_w[a:b])
-        # Circular mean of the heading keeps a phase that straddles +-pi correct.
-        yaw = np.arctan2(heading[:, 1, 0].mean(), heading[:, 0, 0].mean())
+        # Means of the position and of the heading's (cos, sin): a circular mean keeps a phase that
+        # straddles +-pi correct.
+        mean = _window_means(np.column_stack((pos_w[a:b, :2], heading[:, 0, 0], heading[:, 1, 0])), half)
+        yaw = np.arctan2(mean[:, 3], mean[:, 2])
         c, s = np.cos(yaw), np.sin(yaw)
-        locked_rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        pos[a:b] = locked_pos
+        locked_rot = np.zeros((b - a, 3, 3))
+        locked_rot[:, 0, 0], locked_rot[:, 0, 1] = c, -s
+        locked_rot[:, 1, 0], locked_rot[:, 1, 1] = s, c
+        locked_rot[:, 2, 2] = 1.0
+        pos[a:b, :2] = mean[:, :2]
+        pos[a:b, 2] = 0.0
         rot[a:b] = locked_rot
-        weight[a:b] = config.weight_scale
+        weight[a:b] = np.inf if config.hold else config.weight_scale
         # Ease in before the phase and out after it, without entering another stance phase.
         for k in range(1, blend + 1):
             w = 1.0 - k / (blend + 1)
-            for t in (a - k, b - 1 + k):
+            for t, end in ((a - k, 0), (b - 1 + k, -1)):
                 if 0 <= t < T and not stance[t]:
-                    pos[t] = (1 - w) * pos_w[t] + w * locked_pos
-                    rot[t] = _blend_rot(rot_w[t], locked_rot, w)
+                    target = np.array([*mean[end, :2], 0.0])
+                    pos[t] = (1 - w) * pos_w[t] + w * target
+                    rot[t] = _blend_rot(rot_w[t], locked_rot[end], w)
+                    weight[t] = max(weight[t], 1.0 + w * (config.weight_scale - 1.0))
     return LockedFoot(pos_w=pos, rot_w=rot, weight=weight)
 
 

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from robostriker.mocap.load import LoadedClip
 from robostriker.mocap.normalize import rest_positions
+from robostriker.mocap.ops import resample
 from robostriker.retarget.targets import SIDES, rest_foot_pitch
 
 FloatArray = NDArray[np.float64]
@@ -56,8 +57,14 @@ class HumanInput:
         return np.stack(cols, axis=1)
 
 
-def human_input_from_clip(clip: LoadedClip) -> HumanInput:
+def human_input_from_clip(clip: LoadedClip, *, fps: float | None = None) -> HumanInput:
     """The retargeter's view of a clip loaded with :func:`robostriker.mocap.load.load_motion`.
+
+    Args:
+        clip: The loaded, normalised clip.
+        fps: Rate to solve at [Hz] (default: the clip's). The human motion is resampled here, by slerp of
+            its joint rotations, so that the IK solves every output frame itself: interpolating solved
+            robot frames instead would let a sole or a hand cut through what the IK kept apart.
 
     Raises:
         ValueError: The clip is not normalised (metres, Z-up).
@@ -65,6 +72,8 @@ def human_input_from_clip(clip: LoadedClip) -> HumanInput:
     motion = clip.motion
     if not motion.meta.normalized:
         raise ValueError(f"clip: {clip.path} must be loaded with normalize=True (metres, world Z-up)")
+    if fps is not None and fps != motion.fps:
+        motion = resample(motion, fps)
     joints = dict(clip.skeleton_map.joints)
     pos_w, _ = motion.global_transforms()
     # Rest offsets are in metres once normalised; only lengths and angles are read from the rest pose,

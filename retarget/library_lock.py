@@ -18,78 +18,30 @@ import contextlib
 import fcntl
 import hashlib
 import os
-import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
+from robostriker.mocap.atomic import TEMP_SUFFIX, atomic_write, fsync_dir
 from robostriker.mocap.errors import InputError
+from robostriker.retarget.provenance import file_sha256 as sha256_file
 
-TEMP_SUFFIX = ".tmp"
+# The file primitives live in robostriker.mocap.atomic and provenance; re-exported for the library.
+__all__ = [
+    "LOCK_NAME",
+    "TEMP_SUFFIX",
+    "atomic_write",
+    "fsync_dir",
+    "sha256_bytes",
+    "sha256_file",
+    "writer_lock",
+]
+
 LOCK_NAME = ".lock"
-
-
-def fsync_dir(folder: Path) -> None:
-    """Flush a folder's entries (new names, renames, deletions) to disk."""
-    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write(
-    path: Path,
-    data: bytes,
-    *,
-    exclusive: bool = False,
-    mode: int = 0o644,
-    before_commit: Callable[[], None] | None = None,
-) -> None:
-    """Write ``data`` to ``path`` so that ``path`` holds either its old bytes or all of ``data``.
-
-    Args:
-        path: Destination file; its folder must exist.
-        data: The new contents.
-        exclusive: Refuse to replace an existing file (``FileExistsError``). The file is published with
-            ``os.link``, which fails rather than replaces, so even a writer that ignores the lock cannot
-            overwrite it.
-        mode: Permission bits of the new file (temp files start as 0o600, too strict for a shared folder).
-        before_commit: Called after the temp file is durable and before it takes the final name; the
-            crash tests use it to stop a writer at the worst moment.
-    """
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TEMP_SUFFIX, dir=path.parent)
-    tmp = Path(tmp_name)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fchmod(f.fileno(), mode)
-            os.fsync(f.fileno())
-        if before_commit is not None:
-            before_commit()
-        if exclusive:
-            os.link(tmp, path)
-            tmp.unlink()
-        else:
-            os.replace(tmp, path)
-        fsync_dir(path.parent)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
-
-
-def sha256_file(path: Path, *, chunk: int = 1 << 20) -> str:
-    """sha256 of a file, read in chunks so a large clip never sits in memory twice."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(chunk):
-            h.update(block)
-    return h.hexdigest()
 
 
 @contextlib.contextmanager

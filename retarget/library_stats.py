@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from robostriker.retarget.library_lock import atomic_write
+from robostriker.mocap.atomic import atomic_write
 
 if TYPE_CHECKING:
     from robostriker.retarget.library import Entry, Release

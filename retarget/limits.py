@@ -68,7 +68,9 @@ class FrameVelocityLimit(mink.Limit):
             jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
             if jid < 0:
                 valid = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
-                raise ValueError(f"velocity_limits: no joint {name!r}; valid names: {', '.join(map(str, valid))}")
+                raise ValueError(
+                    f"velocity_limits: no joint {name!r}; valid names: {', '.join(map(str, valid))}"
+                )
             if int(model.jnt_type[jid]) not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
                 raise ValueError(f"velocity_limits: joint {name!r} is not a hinge or slide joint")
             if not limit > 0:
@@ -143,7 +145,9 @@ class JointBoxLimit(mink.Limit):
         max_step: Trust region per QP step [rad] (0: none).
     """
 
-    def __init__(self, model: mujoco.MjModel, *, velocity: FrameVelocityLimit | None = None, max_step: float = 0.0):
+    def __init__(
+        self, model: mujoco.MjModel, *, velocity: FrameVelocityLimit | None = None, max_step: float = 0.0
+    ):
         if max_step < 0:
             raise ValueError(f"max_step: expected a non-negative angle [rad] (0 disables it), got {max_step}")
         self.qpos_idx, self.dof_idx = hinge_dofs(model)

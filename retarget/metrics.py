@@ -16,6 +16,13 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
+# Plain ints: comparing a numpy array with a MuJoCo enum goes through Python for every element.
+_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
+_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+_CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+_BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
+_ELLIPSOID = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
+
 #: A self-contact deeper than this counts as an affected frame [m].
 SELF_PENETRATION_TOL = 0.001
 
@@ -31,16 +38,16 @@ def _geom_lowest_z(model: mujoco.MjModel, data: mujoco.MjData, geoms: NDArray[np
     z = data.geom_xpos[geoms, 2]
     rz = data.geom_xmat[geoms].reshape(-1, 3, 3)[:, 2, :]
     half = np.where(
-        gtype == mujoco.mjtGeom.mjGEOM_SPHERE,
+        gtype == _SPHERE,
         size[:, 0],
         np.where(
-            gtype == mujoco.mjtGeom.mjGEOM_CAPSULE,
+            gtype == _CAPSULE,
             np.abs(rz[:, 2]) * size[:, 1] + size[:, 0],
             np.where(
-                gtype == mujoco.mjtGeom.mjGEOM_CYLINDER,
+                gtype == _CYLINDER,
                 np.abs(rz[:, 2]) * size[:, 1] + size[:, 0] * np.hypot(rz[:, 0], rz[:, 1]),
                 np.where(
-                    (gtype == mujoco.mjtGeom.mjGEOM_BOX) | (gtype == mujoco.mjtGeom.mjGEOM_ELLIPSOID),
+                    (gtype == _BOX) | (gtype == _ELLIPSOID),
                     np.sum(np.abs(rz) * size, axis=1),
                     model.geom_rbound[geoms],
                 ),

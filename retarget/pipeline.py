@@ -155,7 +155,14 @@ def retarget_human(
     q_init = g1_model.default_qpos()
     q_init[:3] = targets.pos_w["pelvis"][0]
     q_init[3:7] = rot.from_matrix(targets.rot_w["pelvis"][0])
-    solver = MinkRetargeter(
+    # Both backends take the same targets, limits and weights; placo solves them on the URDF export and
+    # is imported only when asked for (it loads pinocchio and coal).
+    solver_cls: Any = MinkRetargeter
+    if config.solver.backend == "placo":
+        from robostriker.retarget.placo_solver import PlacoRetargeter
+
+        solver_cls = PlacoRetargeter
+    solver = solver_cls(
         model,
         weights=config.tasks,
         frame=targets.frame,
@@ -231,8 +238,8 @@ def retarget_human(
     m.update(metrics.target_errors({"fist": fist_err, "foot": foot_err}))
     m.update(
         {
-            "source_frames": human.num_frames,
-            "source_fps": human.fps,
+            "solved_frames": human.num_frames,
+            "solved_fps": human.fps,
             "height_m": human.height,
             "scale_leg": targets.scale.leg,
             "scale_arm_left": targets.scale.arm_left,
@@ -240,6 +247,8 @@ def retarget_human(
             "height_lift_m": lift,
             "ik_iterations_mean": float(ik.iterations.mean()),
             "ik_relaxed_steps": ik.relaxed_steps,
+            "ik_unheld_steps": ik.unheld_steps,
+            "ik_backend": config.solver.backend,
             "ik_time_s": ik.solve_time,
             "ik_frames_per_s": human.num_frames / max(ik.solve_time, 1e-9),
             "prepare_time_s": t_prep - t_start,

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import logging
 import os
-import secrets
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from robostriker.mocap.atomic import atomic_path
 from robostriker.retarget import g1_constants, g1_model
 from robostriker.retarget.clip import RobotClip
 from robostriker.retarget.post import finite_difference
@@ -285,16 +285,8 @@ def plot_clip(
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"{name}: {clip.num_frames} frames at {clip.fps:g} Hz ({clip.duration:.2f} s)", fontsize=12)
 
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    # A temp file in the same folder, renamed over the target: readers see the old file or the new one,
-    # never half a PNG. Mode "x" creates it with the user's umask, unlike mkstemp's private 0600.
-    tmp = out_path.with_name(f".{out_path.name}.{secrets.token_hex(4)}.tmp")
-    try:
-        with open(tmp, "xb") as f:
-            fig.savefig(f, format="png", dpi=dpi)
-        os.replace(tmp, out_path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    # Readers see the old PNG or the new one, never half of one.
+    with atomic_path(out_path) as tmp, open(tmp, "xb") as f:
+        fig.savefig(f, format="png", dpi=dpi)
     logger.info("wrote %s (%d x %d px)", out_path, width, height)
     return out_path

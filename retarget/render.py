@@ -24,9 +24,8 @@ import functools
 import logging
 import math
 import os
-import secrets
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -36,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robostriker.mocap import rotations as rot
+from robostriker.mocap.atomic import atomic_path
 from robostriker.retarget import g1_model
 from robostriker.retarget.clip import RobotClip
 from robostriker.retarget.post import resample_positions, resample_qpos
@@ -386,17 +386,10 @@ def _moving_average(x: FloatArray, window: int) -> FloatArray:
 # -- Rendering ---------------------------------------------------------------------------------------
 
 
-@contextlib.contextmanager
-def _atomic_mp4(out_path: Path) -> Iterator[Path]:
+def _atomic_mp4(out_path: Path) -> contextlib.AbstractContextManager[Path]:
     """A temp path beside ``out_path`` that replaces it on success and is removed on failure."""
-    out_path.parent.mkdir(parents=True, exist_ok=True)
     # ffmpeg picks the container from the extension, so the temp name keeps ".mp4" at its end.
-    tmp = out_path.with_name(f".{out_path.stem}.{secrets.token_hex(4)}.tmp.mp4")
-    try:
-        yield tmp
-        os.replace(tmp, out_path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    return atomic_path(out_path, keep_suffix=True)
 
 
 def _check_size(name: str, value: int) -> None:

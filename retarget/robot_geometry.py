@@ -33,7 +33,9 @@ def frame_id(model: mujoco.MjModel, ref: str) -> tuple[str, int]:
     if idx < 0:
         count = model.nbody if kind == "body" else model.nsite
         valid = [mujoco.mj_id2name(model, obj, i) for i in range(count)]
-        raise ValueError(f"frame reference {ref!r}: no {kind} {name!r}; valid names: {', '.join(map(str, valid))}")
+        raise ValueError(
+            f"frame reference {ref!r}: no {kind} {name!r}; valid names: {', '.join(map(str, valid))}"
+        )
     return kind, idx
 
 
@@ -80,6 +82,19 @@ def rest_geometry(model: mujoco.MjModel, refs: list[str], *, root: str = "body:p
     return RestGeometry(pos_b=pos_b, rot_b=rot_b)
 
 
+def _skew_map() -> FloatArray:
+    """(3, 9) matrix M with (v @ M).reshape(3, 3) the cross-product matrix [v]x."""
+    m = np.zeros((3, 9))
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        # [v]x[i, j] = -v_k and [v]x[j, i] = v_k for each cyclic (i, j, k).
+        m[k, 3 * i + j] = -1.0
+        m[k, 3 * j + i] = 1.0
+    return m
+
+
+_SKEW = _skew_map()
+
+
 class PointJacobians:
     """World-frame Jacobians of points fixed to bodies, many points at once.
 
@@ -112,18 +127,16 @@ class PointJacobians:
             bodies: (P,) body id of each point.
             points_w: (P, 3) world positions of the points [m].
         """
-        axis = data.cdof[:, :3]  # (nv, 3) rotation axis of each dof
-        lin = data.cdof[:, 3:]  # (nv, 3) linear velocity of the subtree com per unit dof velocity
+        cdof = data.cdof  # (nv, 6): rotation axis, then linear velocity of the com reference point
         o = points_w - data.subtree_com[self._root[bodies]]  # (P, 3) offsets from the com reference
-        mask = self._mask[bodies]  # (P, nv)
-        # lin + axis x offset, component by component (np.cross is slow on small arrays).
-        jx = lin[:, 0] + axis[:, 1] * o[:, 2:3] - axis[:, 2] * o[:, 1:2]
-        jy = lin[:, 1] + axis[:, 2] * o[:, 0:1] - axis[:, 0] * o[:, 2:3]
-        jz = lin[:, 2] + axis[:, 0] * o[:, 1:2] - axis[:, 1] * o[:, 0:1]
-        return np.stack((jx, jy, jz), axis=1) * mask[:, None, :]
+        # lin + axis x offset = lin - [offset]x axis, for every point and dof: two matrix products.
+        skew = (o @ _SKEW).reshape(-1, 3, 3)
+        jac = cdof[:, 3:].T - skew @ cdof[:, :3].T
+        jac *= self._mask[bodies][:, None, :]
+        return jac
 
     def height(self, data: mujoco.MjData, bodies: NDArray[np.int64], points_w: FloatArray) -> FloatArray:
-        """(P, nv) Jacobians of the world z coordinate of points attached to ``bodies`` (see :meth:`translation`)."""
+        """(P, nv) Jacobians of the world z of points attached to ``bodies`` (see :meth:`translation`)."""
         axis = data.cdof[:, :3]
         o = points_w - data.subtree_com[self._root[bodies]]
         jz = data.cdof[:, 5] + axis[:, 0] * o[:, 1:2] - axis[:, 1] * o[:, 0:1]

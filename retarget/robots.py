@@ -16,7 +16,6 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -25,6 +24,7 @@ import mujoco
 import numpy as np
 
 from robostriker import data
+from robostriker.mocap.atomic import atomic_write
 from robostriker.retarget import g1_constants, g1_model, urdf
 
 logger = logging.getLogger(__name__)
@@ -184,16 +184,8 @@ def robot_info(name: str) -> dict[str, Any]:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path`` and rename it, so no half file ever exists."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``text`` atomically with the usual permissions (see :mod:`robostriker.mocap.atomic`)."""
+    atomic_write(path, text, mode=0o644)
 
 
 def export_robot(name: str, *, fmt: ExportFormat, out_dir: str | os.PathLike[str]) -> Path:

@@ -15,7 +15,6 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
@@ -26,6 +25,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from robostriker import data
+from robostriker.mocap.atomic import atomic_write
 from robostriker.mocap.errors import InputError
 from robostriker.retarget.provenance import command_line, file_sha256, toolkit_version
 
@@ -151,19 +151,8 @@ def input_key(source: Path, options: RetargetOptions) -> str:
 
 
 def write_json(path: Path, obj: Any) -> None:
-    """Write JSON atomically (temp file, fsync, rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=2, sort_keys=False, default=str)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write JSON atomically (see :mod:`robostriker.mocap.atomic`)."""
+    atomic_write(path, json.dumps(obj, indent=2, default=str) + "\n")
 
 
 def output_paths(out_dir: Path, stem: str) -> dict[str, Path]:
@@ -254,7 +243,7 @@ def _retarget_file(
         solver=dataclasses.replace(config.solver, backend=options.solver),
     )
     model = g1_model.load_model(scene=True)
-    result = retarget_human(human_input_from_clip(clip_in), config=config, model=model)
+    result = retarget_human(human_input_from_clip(clip_in, fps=options.fps), config=config, model=model)
     meta = clip_in.motion.meta
     provenance: dict[str, Any] = {
         "source": {
@@ -277,7 +266,10 @@ def _retarget_file(
         "command": options.command,
         "mirror_of": None,
     }
-    clips = [(stem, dataclasses.replace(result.clip, provenance=provenance), result.metrics)]
+    source_rate = {"source_fps": clip_in.motion.fps, "source_frames": clip_in.motion.num_frames}
+    metrics = {**result.metrics, **source_rate}
+    main_clip = dataclasses.replace(result.clip, provenance=provenance, source_fps=clip_in.motion.fps)
+    clips = [(stem, main_clip, metrics)]
     if options.mirror:
         mirrored = mirror_clip(clips[0][1], model=model)
         mirrored = dataclasses.replace(mirrored, provenance={**provenance, "mirror_of": stem})
@@ -290,7 +282,7 @@ def _retarget_file(
             velocity_limits=velocity_limits(),
             floor_geom=FLOOR_GEOM,
         )
-        clips.append((f"{stem}_mirror", mirrored, {**result.metrics, **m}))
+        clips.append((f"{stem}_mirror", mirrored, {**metrics, **m}))
 
     from robostriker.retarget.clip import save_clip
 
@@ -306,7 +298,7 @@ def _retarget_file(
         source=source,
         status="ok",
         outputs=tuple(outputs),
-        metrics=result.metrics,
+        metrics=metrics,
         seconds=time.perf_counter() - start,
     )
 

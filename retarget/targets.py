@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
 from robostriker.retarget import frames
 from robostriker.retarget.config import RetargetConfig
 from robostriker.retarget.robot_geometry import RestGeometry
@@ -83,7 +84,9 @@ def _pelvis_frame(left_hip: FloatArray, right_hip: FloatArray, up_point: FloatAr
     return frames.frame_from_yz(left_hip - right_hip, up_point - mid)
 
 
-def _torso_frame(left_shoulder: FloatArray, right_shoulder: FloatArray, low: FloatArray, high: FloatArray) -> FloatArray:
+def _torso_frame(
+    left_shoulder: FloatArray, right_shoulder: FloatArray, low: FloatArray, high: FloatArray
+) -> FloatArray:
     return frames.frame_from_yz(left_shoulder - right_shoulder, high - low)
 
 
@@ -112,7 +115,9 @@ def human_lengths(lengths: Mapping[str, float]) -> dict[str, float]:
     need = [f"{s}_{seg}" for s in SIDES for seg in ("thigh", "shin", "upper_arm", "forearm")]
     missing = [n for n in need if not lengths.get(n, 0.0) > 0.0]
     if missing:
-        raise ValueError(f"lengths: expected positive segment lengths for {', '.join(missing)}; got {dict(lengths)}")
+        raise ValueError(
+            f"lengths: expected positive segment lengths for {', '.join(missing)}; got {dict(lengths)}"
+        )
     return {n: float(lengths[n]) for n in need}
 
 
@@ -120,10 +125,19 @@ def compute_scale(lengths: Mapping[str, float], rest: RestGeometry, points: Mapp
     """Chain ratios from the human's segment lengths and the robot's rest geometry."""
     h = human_lengths(lengths)
     p = points
-    robot_leg = sum(rest.length(p[f"{s}_thigh"], p[f"{s}_shin"]) + rest.length(p[f"{s}_shin"], p[f"{s}_foot"]) for s in SIDES) / 2
+    robot_leg = (
+        sum(
+            rest.length(p[f"{s}_thigh"], p[f"{s}_shin"]) + rest.length(p[f"{s}_shin"], p[f"{s}_foot"])
+            for s in SIDES
+        )
+        / 2
+    )
     human_leg = sum(h[f"{s}_thigh"] + h[f"{s}_shin"] for s in SIDES) / 2
     arm = {
-        s: (rest.length(p[f"{s}_upper_arm"], p[f"{s}_forearm"]) + rest.length(p[f"{s}_forearm"], p[f"{s}_hand"]))
+        s: (
+            rest.length(p[f"{s}_upper_arm"], p[f"{s}_forearm"])
+            + rest.length(p[f"{s}_forearm"], p[f"{s}_hand"])
+        )
         / (h[f"{s}_upper_arm"] + h[f"{s}_forearm"])
         for s in SIDES
     }
@@ -159,7 +173,9 @@ def build_targets(
     """
     missing = [n for n in REQUIRED_HUMAN if n not in human]
     if missing:
-        raise ValueError(f"human: missing canonical joints {', '.join(missing)}; got {', '.join(sorted(human))}")
+        raise ValueError(
+            f"human: missing canonical joints {', '.join(missing)}; got {', '.join(sorted(human))}"
+        )
     p = config.points
     missing_pts = [n for n in REQUIRED_POINTS if n not in p]
     if missing_pts:
@@ -216,7 +232,9 @@ def build_targets(
         frame_ref[f"{s}_sole"] = p[f"{s}_sole"]
 
         shoulder = waist + np.einsum("tij,j->ti", R_torso, rp[f"{s}_upper_arm"] - rp["waist"])
-        elbow = chain(shoulder, f"{s}_upper_arm", f"{s}_forearm", rest.length(p[f"{s}_upper_arm"], p[f"{s}_forearm"]))
+        elbow = chain(
+            shoulder, f"{s}_upper_arm", f"{s}_forearm", rest.length(p[f"{s}_upper_arm"], p[f"{s}_forearm"])
+        )
         wrist = chain(elbow, f"{s}_forearm", f"{s}_hand", rest.length(p[f"{s}_forearm"], p[f"{s}_hand"]))
         # The fist lies along the forearm, or along the hand where the skeleton has a hand end point.
         hand_dir_from = f"{s}_hand" if f"{s}_hand_end" in H else f"{s}_forearm"

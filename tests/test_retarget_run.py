@@ -154,3 +154,12 @@ def test_plot_command_writes_a_png(retargeted: Path, tmp_path: Path) -> None:
     out = tmp_path / "clip.png"
     assert main(["plot", str(retargeted / "jab.npz"), "-o", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_placo_backend_runs_the_same_pipeline(short_clip: Path, tmp_path: Path) -> None:
+    [outcome] = run_batch([short_clip], tmp_path, RetargetOptions(fps=50.0, solver="placo", command="test"))
+    assert outcome.status == "ok", outcome.error
+    assert outcome.metrics["ik_backend"] == "placo"
+    assert outcome.metrics["joint_limit_violation_rad"] < 1e-9
+    assert outcome.metrics["peak_joint_velocity_ratio"] <= 1.0 + 1e-6
+    assert outcome.metrics["fist_error_median_m"] < 0.03

@@ -1,23 +1,39 @@
 #!/usr/bin/env bash
 # `make demo`: run the toolkit's main job on the sample clip that the repository ships.
+#   inspect the sample -> retarget it (with its mirror) -> a versioned library v0.1.0 -> validate it ->
+#   export it for mjlab and Foxglove (MCAP) -> the G1 model files.
 set -euo pipefail
 out=${1:-out/demo}
 rs=".venv/bin/robostriker"
+lib="$out/boxing_library"
+rm -rf "$out"
 mkdir -p "$out"
-echo "== robostriker inspect data/samples/boxing_sample.bvh"
+
+step() { printf '\n== %s\n' "$*"; }
+
+step "robostriker inspect data/samples/boxing_sample.bvh"
 $rs inspect data/samples/boxing_sample.bvh
-echo
-echo "== robostriker inspect data/samples/boxing_sample.mvnx --json"
-$rs inspect data/samples/boxing_sample.mvnx --json
-echo
-echo "== robostriker robot info g1"
-$rs robot info g1
-echo
-echo "== robostriker retarget data/samples/boxing_sample.bvh --mirror"
+
+step "robostriker retarget data/samples/boxing_sample.bvh --mirror"
 $rs retarget data/samples/boxing_sample.bvh -o "$out/retarget" --mirror
-echo
-echo "== robostriker robot export g1 (MJCF and URDF)"
+
+step "robostriker library: init, add (clip + mirror), release v0.1.0"
+$rs library init "$lib" >/dev/null
+$rs library add "$lib" "$out/retarget/boxing_sample.npz" "$out/retarget/boxing_sample_mirror.npz" --tag move+strike
+$rs library release "$lib" v0.1.0 -m "The sample boxing clip and its mirror"
+$rs library verify "$lib"
+
+step "robostriker validate $lib --version v0.1.0"
+$rs validate "$lib" --version v0.1.0
+
+step "robostriker export (mjlab npz, MCAP for Foxglove)"
+$rs export "$lib" --version v0.1.0 --format mjlab -o "$out/export/mjlab"
+$rs export "$lib" --version v0.1.0 --format mcap -o "$out/export/mcap"
+
+step "robostriker robot export g1 (MJCF and URDF)"
 $rs robot export g1 --format mjcf -o "$out/robot"
 $rs robot export g1 --format urdf -o "$out/robot"
-echo
-echo "demo outputs are in $out/"
+
+step "robostriker library report $lib --version v0.1.0"
+site=$($rs library report "$lib" --version v0.1.0 -o "$out/site")
+printf '\ndemo outputs are in %s/\nopen the library report: %s\n' "$out" "$site"

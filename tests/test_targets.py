@@ -1,0 +1,206 @@
+"""IK targets from human joint positions: the robot's own rest pose round trip, limb lengths, scale,
+segment frames and locality in time."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from robostriker.retarget import frames, g1_model
+from robostriker.retarget.config import RetargetConfig, load_config
+from robostriker.retarget.robot_geometry import RestGeometry, frame_pose, rest_geometry
+from robostriker.retarget.targets import REQUIRED_HUMAN, SIDES, build_targets, compute_scale, rest_foot_pitch
+
+HUMAN_FROM_POINT = {
+    "pelvis": "pelvis",
+    "spine": "torso",
+    **{
+        f"{s}_{j}": f"{s}_{j}"
+        for s in SIDES
+        for j in ("thigh", "shin", "foot", "upper_arm", "forearm", "hand")
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def config() -> RetargetConfig:
+    return load_config()
+
+
+@pytest.fixture(scope="module")
+def model() -> mujoco.MjModel:
+    return g1_model.load_model(scene=True)
+
+
+@pytest.fixture(scope="module")
+def rest(model: mujoco.MjModel, config: RetargetConfig) -> RestGeometry:
+    return rest_geometry(model, list(config.points.values()))
+
+
+def robot_human(rest: RestGeometry, config: RetargetConfig, T: int = 5) -> dict[str, np.ndarray]:
+    """The robot's own frames at rest (pelvis at the origin) as canonical human joints."""
+    pos = {h: np.tile(rest.pos_b[config.points[p]], (T, 1)) for h, p in HUMAN_FROM_POINT.items()}
+    # The human pelvis frame points up to the spine, the robot's to the torso link; the human torso frame
+    # runs from the spine to the neck, the robot's from the waist to the head. This neck makes both agree.
+    b = rest.pos_b
+    pos["neck"] = pos["spine"] + (b[config.points["head"]] - b[config.points["waist"]])
+    for s in SIDES:
+        pos[f"{s}_toe"] = pos[f"{s}_foot"] + [0.12, 0.0, 0.0]
+    return pos
+
+
+def robot_lengths(rest: RestGeometry, config: RetargetConfig, factor: float = 1.0) -> dict[str, float]:
+    p = config.points
+    out = {}
+    for s in SIDES:
+        for a, b in (("thigh", "shin"), ("shin", "foot"), ("upper_arm", "forearm"), ("forearm", "hand")):
+            out[f"{s}_{a}"] = factor * rest.length(p[f"{s}_{a}"], p[f"{s}_{b}"])
+    return out
+
+
+def flat_pitch(pos: dict[str, np.ndarray]) -> dict[str, float]:
+    return {s: rest_foot_pitch(pos[f"{s}_thigh"][0], pos[f"{s}_foot"][0], pos[f"{s}_toe"][0]) for s in SIDES}
+
+
+def test_rest_pose_round_trip(model: mujoco.MjModel, rest: RestGeometry, config: RetargetConfig) -> None:
+    pos = robot_human(rest, config)
+    # The floor is where the soles are, so the root target is the pelvis' own height above them.
+    floor_z = np.full(5, rest.pos_b[config.points["left_sole"]][2])
+    targets = build_targets(
+        pos,
+        lengths=robot_lengths(rest, config),
+        floor_z=floor_z,
+        foot_pitch=flat_pitch(pos),
+        rest=rest,
+        config=config,
+    )
+    assert targets.scale.leg == pytest.approx(1.0)
+    data = mujoco.MjData(model)
+    data.qpos[:] = model.qpos0
+    data.qpos[7:] = 0.0
+    data.qpos[2] = -floor_z[0]
+    mujoco.mj_kinematics(model, data)
+    for name, ref in targets.frame.items():
+        p, r = frame_pose(model, data, ref)
+        # Every target is where the robot's own frame is when it stands at rest with its soles on z = 0,
+        # but the fists: they are laid along the forearm, and the G1's fist sits a few degrees off its
+        # forearm's line at rest.
+        tol = 0.025 if name.endswith("_fist") else 1e-5
+        np.testing.assert_allclose(targets.pos_w[name][0], p, atol=tol, err_msg=name)
+        if name in targets.rot_w:
+            np.testing.assert_allclose(targets.rot_w[name][0], r, atol=1e-5, err_msg=name)
+
+
+def test_limbs_take_the_robot_lengths_for_any_pose(rest: RestGeometry, config: RetargetConfig) -> None:
+    rng = np.random.default_rng(0)
+    T = 30
+    pos = robot_human(rest, config, T)
+    # Random bone directions, and a human with limbs 1.6 times the robot's.
+    for k, v in pos.items():
+        pos[k] = 1.6 * v + 0.2 * rng.standard_normal(v.shape)
+    targets = build_targets(
+        pos,
+        lengths=robot_lengths(rest, config, 1.6),
+        floor_z=np.zeros(T),
+        foot_pitch={s: 0.0 for s in SIDES},
+        rest=rest,
+        config=config,
+    )
+    p = config.points
+    assert targets.scale.leg == pytest.approx(1 / 1.6)
+    for s in SIDES:
+        upper = np.linalg.norm(targets.pos_w[f"{s}_elbow"] - targets.pos_w[f"{s}_fist"], axis=1)
+        assert np.all(upper > 0)
+        thigh = rest.length(p[f"{s}_thigh"], p[f"{s}_shin"])
+        hip_to_knee = targets.pos_w[f"{s}_knee"] - (
+            targets.pos_w["pelvis"]
+            + np.einsum(
+                "tij,j->ti", targets.rot_w["pelvis"], rest.pos_b[p[f"{s}_thigh"]] - rest.pos_b[p["pelvis"]]
+            )
+        )
+        np.testing.assert_allclose(np.linalg.norm(hip_to_knee, axis=1), thigh, rtol=1e-9)
+        # The direction is the human's own thigh direction.
+        human_dir = pos[f"{s}_shin"] - pos[f"{s}_thigh"]
+        cos = np.einsum("ti,ti->t", hip_to_knee, human_dir) / thigh / np.linalg.norm(human_dir, axis=1)
+        np.testing.assert_allclose(cos, 1.0, atol=1e-9)
+
+
+def test_scale_uses_lengths_only(rest: RestGeometry, config: RetargetConfig) -> None:
+    lengths = robot_lengths(rest, config, 2.0)
+    lengths["left_upper_arm"] *= 1.5
+    s = compute_scale(lengths, rest, config.points)
+    assert s.leg == pytest.approx(0.5)
+    assert s.arm_right == pytest.approx(0.5)
+    assert s.arm_left < 0.5
+    with pytest.raises(ValueError, match="left_thigh"):
+        compute_scale({**lengths, "left_thigh": 0.0}, rest, config.points)
+
+
+def test_root_travels_by_the_leg_ratio(rest: RestGeometry, config: RetargetConfig) -> None:
+    T = 4
+    pos = robot_human(rest, config, T)
+    for k in pos:
+        pos[k] = 2.0 * pos[k] + np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 1.0, 0.0], [3.0, 3.0, 0.0]])
+    targets = build_targets(
+        pos,
+        lengths=robot_lengths(rest, config, 2.0),
+        floor_z=np.zeros(T),
+        foot_pitch=flat_pitch(pos),
+        rest=rest,
+        config=config,
+    )
+    travel = targets.pos_w["pelvis"][:, :2] - targets.pos_w["pelvis"][0, :2]
+    np.testing.assert_allclose(travel, 0.5 * np.array([[0, 0], [1, 0], [2, 1], [3, 3]]), atol=1e-9)
+
+
+def test_targets_of_a_frame_depend_on_that_frame_only(rest: RestGeometry, config: RetargetConfig) -> None:
+    rng = np.random.default_rng(1)
+    T = 20
+    pos = {k: v + 0.05 * rng.standard_normal(v.shape) for k, v in robot_human(rest, config, T).items()}
+    floor = 0.01 * rng.standard_normal(T)
+    kwargs: dict[str, Any] = {
+        "lengths": robot_lengths(rest, config),
+        "foot_pitch": flat_pitch(pos),
+        "rest": rest,
+        "config": config,
+    }
+    full = build_targets(pos, floor_z=floor, **kwargs)
+    cut = build_targets({k: v[7:] for k, v in pos.items()}, floor_z=floor[7:], **kwargs)
+    for name in full.pos_w:
+        np.testing.assert_array_equal(full.pos_w[name][7:], cut.pos_w[name])
+
+
+def test_segment_frames_follow_the_points() -> None:
+    R = Rotation.random(10, random_state=3).as_matrix()
+    # A frame built from rotated points is the rotated frame (the construction is equivariant).
+    y, z = np.array([0.0, 1.0, 0.2]), np.array([0.1, 0.0, 1.0])
+    base = frames.frame_from_yz(y, z)
+    rotated = frames.frame_from_yz(R @ y, R @ z)
+    np.testing.assert_allclose(rotated, R @ base, atol=1e-12)
+    np.testing.assert_allclose(base @ base.T, np.eye(3), atol=1e-12)
+    heading = frames.yaw_only(R)
+    np.testing.assert_allclose(heading[:, :, 2], np.tile([0.0, 0.0, 1.0], (10, 1)), atol=1e-12)
+    # The heading keeps the direction of the x axis on the floor.
+    x = R[:, :, 0].copy()
+    x[:, 2] = 0.0
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    np.testing.assert_allclose(heading[:, :, 0], x, atol=1e-12)
+
+
+def test_missing_joints_are_named(rest: RestGeometry, config: RetargetConfig) -> None:
+    pos = robot_human(rest, config)
+    del pos["left_toe"]
+    with pytest.raises(ValueError, match="left_toe"):
+        build_targets(
+            pos,
+            lengths=robot_lengths(rest, config),
+            floor_z=np.zeros(5),
+            foot_pitch={},
+            rest=rest,
+            config=config,
+        )
+    assert "left_toe" in REQUIRED_HUMAN
