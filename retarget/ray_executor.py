@@ -15,6 +15,11 @@ from robostriker.mocap.errors import InputError
 from robostriker.retarget.run import ClipOutcome, RetargetOptions, retarget_file
 
 
+def _retarget_one(source: Path, out_dir: Path, options: RetargetOptions, stem: str) -> ClipOutcome:
+    # Ray passes task arguments positionally; retarget_file takes the stem by keyword.
+    return retarget_file(source, out_dir, options, stem=stem)
+
+
 def run_on_ray(
     sources: Sequence[Path], out_dir: Path, options: RetargetOptions, *, stems: Mapping[Path, str]
 ) -> Iterator[ClipOutcome]:
@@ -25,8 +30,8 @@ def run_on_ray(
         raise InputError("--executor ray needs Ray: pip install 'robostriker[ray]'") from None
     if not ray.is_initialized():
         ray.init(address=os.environ.get("RAY_ADDRESS"), log_to_driver=False, include_dashboard=False)
-    task = ray.remote(num_cpus=1)(retarget_file)
-    pending = [task.remote(src, out_dir, options, stem=stems[src]) for src in sources]
+    task = ray.remote(num_cpus=1)(_retarget_one)
+    pending = [task.remote(src, out_dir, options, stems[src]) for src in sources]
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)
         yield ray.get(ready[0])

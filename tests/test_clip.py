@@ -64,7 +64,7 @@ def test_load_errors_name_the_file_and_the_missing_keys(tmp_path: Path) -> None:
         load_clip(path)
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip")
-    with pytest.raises(InputError, match="junk.npz"):
+    with pytest.raises(InputError, match=r"junk\.npz"):
         load_clip(junk)
 
 
