@@ -112,8 +112,9 @@ def body_positions(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
 
 def run_clip(path: Path, name: str) -> ClipRun:
     clip = load_motion(path)
-    human = human_input_from_clip(clip)
     config = load_config(family=clip.skeleton_map.family)
+    # As `robostriker retarget` does: the human motion is resampled to the output rate before the IK.
+    human = human_input_from_clip(clip, fps=config.post.fps)
     start = time.process_time()
     result = retarget_human(human, config=config)
     return ClipRun(name, human, result, time.process_time() - start, clip.skeleton_map.family)
