@@ -27,34 +27,62 @@ _ELLIPSOID = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
 SELF_PENETRATION_TOL = 0.001
 
 
-def _geom_lowest_z(model: mujoco.MjModel, data: mujoco.MjData, geoms: NDArray[np.int64]) -> float:
-    """Lowest world z of the given collision geoms (spheres, capsules, cylinders, boxes, ellipsoids).
+def geom_lowest_z(
+    model: mujoco.MjModel, xpos: FloatArray, xmat: FloatArray, geoms: NDArray[np.int64]
+) -> FloatArray:
+    """Lowest world z of collision geoms (spheres, capsules, cylinders, boxes, ellipsoids), per frame.
 
-    Vectorised over the geoms: the extent of each primitive along world z follows from its frame's third
-    row (the z components of its local axes).
+    Vectorised over frames and geoms: the extent of each primitive along world z follows from its
+    frame's third row (the z components of its local axes).
+
+    Args:
+        model: The model the geoms belong to.
+        xpos: (..., G, 3) world positions of the geoms listed in ``geoms``.
+        xmat: (..., G, 9) their world orientations (row-major, as ``geom_xmat``).
+        geoms: (G,) geom ids.
+
+    Returns:
+        (...) the lowest point of any of the geoms [m].
     """
     gtype = model.geom_type[geoms]
     size = model.geom_size[geoms]
-    z = data.geom_xpos[geoms, 2]
-    rz = data.geom_xmat[geoms].reshape(-1, 3, 3)[:, 2, :]
+    rz = xmat[..., 6:9]
     half = np.where(
         gtype == _SPHERE,
         size[:, 0],
         np.where(
             gtype == _CAPSULE,
-            np.abs(rz[:, 2]) * size[:, 1] + size[:, 0],
+            np.abs(rz[..., 2]) * size[:, 1] + size[:, 0],
             np.where(
                 gtype == _CYLINDER,
-                np.abs(rz[:, 2]) * size[:, 1] + size[:, 0] * np.hypot(rz[:, 0], rz[:, 1]),
+                np.abs(rz[..., 2]) * size[:, 1] + size[:, 0] * np.hypot(rz[..., 0], rz[..., 1]),
                 np.where(
                     (gtype == _BOX) | (gtype == _ELLIPSOID),
-                    np.sum(np.abs(rz) * size, axis=1),
+                    np.sum(np.abs(rz) * size, axis=-1),
                     model.geom_rbound[geoms],
                 ),
             ),
         ),
     )
-    return float(np.min(z - half))
+    return np.min(xpos[..., 2] - half, axis=-1)
+
+
+def _geom_lowest_z(model: mujoco.MjModel, data: mujoco.MjData, geoms: NDArray[np.int64]) -> float:
+    """:func:`geom_lowest_z` of one configuration in ``data`` (after kinematics)."""
+    return float(geom_lowest_z(model, data.geom_xpos[geoms], data.geom_xmat[geoms], geoms))
+
+
+def lowest_over_clip(model: mujoco.MjModel, qpos: FloatArray, geoms: NDArray[np.int64]) -> FloatArray:
+    """(T,) lowest point of the given geoms for each configuration [m]."""
+    data = mujoco.MjData(model)
+    xpos = np.empty((len(qpos), len(geoms), 3))
+    xmat = np.empty((len(qpos), len(geoms), 9))
+    for t in range(len(qpos)):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(model, data)
+        xpos[t] = data.geom_xpos[geoms]
+        xmat[t] = data.geom_xmat[geoms]
+    return geom_lowest_z(model, xpos, xmat, geoms)
 
 
 def clip_metrics(
@@ -84,18 +112,25 @@ def clip_metrics(
     collide = np.flatnonzero((model.geom_contype != 0) | (model.geom_conaffinity != 0))
     robot_geoms = collide[collide != floor]
     site_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, s) for s in sole_sites]
-    lowest = np.empty(T)
+    xpos = np.empty((T, len(robot_geoms), 3))
+    xmat = np.empty((T, len(robot_geoms), 9))
     self_depth = np.zeros(T)
     sole = np.empty((T, 2, 3))
     for t in range(T):
         data.qpos[:] = qpos[t]
         mujoco.mj_kinematics(model, data)
-        lowest[t] = _geom_lowest_z(model, data, robot_geoms)
+        xpos[t] = data.geom_xpos[robot_geoms]
+        xmat[t] = data.geom_xmat[robot_geoms]
         sole[t] = data.site_xpos[site_ids]
         mujoco.mj_collision(model, data)
-        for c in data.contact[: data.ncon]:
-            if c.geom1 != floor and c.geom2 != floor and c.dist < 0:
-                self_depth[t] = max(self_depth[t], -c.dist)
+        if data.ncon:
+            # The contact arrays are read whole: one Python object per contact costs more than the rest.
+            geom = data.contact.geom[: data.ncon]
+            dist = data.contact.dist[: data.ncon]
+            self_contact = (geom[:, 0] != floor) & (geom[:, 1] != floor) & (dist < 0)
+            if self_contact.any():
+                self_depth[t] = float(-dist[self_contact].min())
+    lowest = geom_lowest_z(model, xpos, xmat, robot_geoms)
 
     out: dict[str, float | int | str] = {"frames": T, "fps": float(fps)}
     out["ground_penetration_m"] = float(max(0.0, -lowest.min()))

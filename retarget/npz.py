@@ -24,6 +24,8 @@ _EPOCH = (1980, 1, 1, 0, 0, 0)
 def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, Any], *, compress: bool = True) -> None:
     """Write ``arrays`` atomically (see :mod:`robostriker.mocap.atomic`) in key order as given."""
     buf = io.BytesIO()
+    # Level 1 deflate: most of the size gain of the default level at a fraction of its time (a long
+    # clip's body arrays take about a second at level 6).
     with zipfile.ZipFile(buf, "w") as zf:
         for key, value in arrays.items():
             arr = np.asarray(value)
@@ -36,5 +38,5 @@ def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, Any], *, compre
             info = zipfile.ZipInfo(f"{key}.npy", date_time=_EPOCH)
             info.compress_type = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
             info.external_attr = 0o644 << 16
-            zf.writestr(info, member.getvalue())
+            zf.writestr(info, member.getvalue(), compresslevel=1 if compress else None)
     atomic_write(path, buf.getvalue())

@@ -21,7 +21,7 @@ from robostriker.retarget.config import RetargetConfig
 from robostriker.retarget.human import HumanInput
 from robostriker.retarget.ik import MinkRetargeter
 from robostriker.retarget.kinematics import body_states, robot_body_names
-from robostriker.retarget.metrics import _geom_lowest_z
+from robostriker.retarget.metrics import lowest_over_clip
 from robostriker.retarget.robot_geometry import frame_id, rest_geometry
 from robostriker.retarget.targets import SIDES, TargetSet, build_targets
 
@@ -110,16 +110,10 @@ def _site_positions(model: mujoco.MjModel, qpos: FloatArray, sites: list[str]) -
 
 def height_correction(model: mujoco.MjModel, qpos: FloatArray) -> float:
     """The smallest lift of the whole clip that puts every collision geom on or above the floor [m]."""
-    data = mujoco.MjData(model)
     floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
     geoms = np.flatnonzero((model.geom_contype != 0) | (model.geom_conaffinity != 0))
     geoms = geoms[geoms != floor]
-    lowest = np.inf
-    for t in range(len(qpos)):
-        data.qpos[:] = qpos[t]
-        mujoco.mj_kinematics(model, data)
-        lowest = min(lowest, _geom_lowest_z(model, data, geoms))
-    return float(max(0.0, -lowest))
+    return float(max(0.0, -lowest_over_clip(model, qpos, geoms).min()))
 
 
 def retarget_human(

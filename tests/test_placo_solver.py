@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from robostriker.mocap import rotations as rot
-from robostriker.retarget import g1_model, pipeline
+from robostriker.retarget import g1_model, metrics, pipeline
 from robostriker.retarget.config import RetargetConfig, load_config
 from robostriker.retarget.ik import HOLD_TOL, IKResult
 from robostriker.retarget.placo_solver import PlacoRetargeter
@@ -92,7 +92,7 @@ def boxing_motion(model: mujoco.MjModel) -> FloatArray:
     for q in qpos:
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        lowest = min(lowest, pipeline._geom_lowest_z(model, data, geoms))
+        lowest = min(lowest, metrics._geom_lowest_z(model, data, geoms))
     qpos[:, 2] += 0.01 - lowest
     return qpos
 
