@@ -211,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         "--trim", type=float, default=3.0, help="seconds cut from the start for the trim check"
     )
     parser.add_argument(
-        "--settle", type=float, default=2.0, help="seconds after the cut left out of the comparison"
+        "--settle", type=float, default=3.5, help="seconds after the cut left out of the comparison"
     )
     parser.add_argument(
         "--command-clip", type=Path, default=DEFAULT_COMMAND_CLIP, help="clip for the command timing"

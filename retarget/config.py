@@ -50,7 +50,9 @@ class StanceConfig:
             blend into a lock.
         hold: Hold a locked sole exactly (equality constraints in the IK) rather than by its raised weights.
         lock_window: Width of the window over which a long stance phase's locked pose is averaged [s];
-            phases up to half of it are held at one pose (see contact.py).
+            phases up to half of it are held at one pose (see contact.py). Wider means less skating
+            (a 3 s window left 5-6 mm/s on 30 Hz kicks and punches, 6 s leaves about 2) but a trim of
+            the clip reaches further: up to half the window past the cut.
         floor_window: Width of the moving window that estimates the human floor height [s].
         use_source_contacts: Use the file's own foot contacts (MVNX footContacts) where present.
     """
@@ -61,7 +63,7 @@ class StanceConfig:
     blend: float = 0.1
     weight_scale: float = 4.0
     hold: bool = True
-    lock_window: float = 3.0
+    lock_window: float = 6.0
     floor_window: float = 2.0
     use_source_contacts: bool = True
 
