@@ -45,22 +45,19 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from robostriker.mocap import rotations as rot
 from robostriker.mocap.errors import InputError
-from robostriker.retarget import contact, g1_constants, g1_model
+from robostriker.retarget import contact, g1_constants, g1_model, kinematics
 from robostriker.retarget.clip import RobotClip, load_clip, save_clip
 from robostriker.retarget.config import StanceConfig, load_config
 from robostriker.retarget.fmt_gmr import read_gmr
 from robostriker.retarget.fmt_mjlab import TRACKING_KEYS, read_tracking_npz
 from robostriker.retarget.fmt_unitree_csv import COLUMNS as CSV_COLUMNS
 from robostriker.retarget.fmt_unitree_csv import UNITREE_FPS, read_unitree_csv
-from robostriker.retarget.kinematics import body_states
 from robostriker.retarget.order_detect import (
     ORDER_LABELS,
     detect_body_order,
     detect_root_quat_order,
 )
-from robostriker.retarget.post import finite_difference
 from robostriker.retarget.provenance import command_line, file_sha256, toolkit_version
 from robostriker.retarget.run import output_stems, write_json
 
@@ -151,25 +148,13 @@ def clip_from_qpos(
     if qpos.ndim != 2 or qpos.shape[1] != g1_model.NQ:
         raise ValueError(f"qpos: expected shape (T, {g1_model.NQ}), got {qpos.shape}")
     model = model if model is not None else _model()
-    qpos = np.array(qpos, dtype=np.float64)
-    qpos[:, 3:7] = rot.make_continuous(rot.normalize(qpos[:, 3:7]), axis=0)
-    states = body_states(model, qpos, fps=fps)
-    joint_pos = qpos[:, 7:]
-    return RobotClip(
-        fps=float(fps),
-        source_fps=float(fps if source_fps is None else source_fps),
-        joint_names=g1_constants.JOINT_NAMES,
-        body_names=states.names,
-        root_pos=qpos[:, :3],
-        root_quat=qpos[:, 3:7],
-        joint_pos=joint_pos,
-        joint_vel=finite_difference(joint_pos, fps=fps),
-        body_pos_w=states.pos_w,
-        body_quat_w=states.quat_w,
-        body_lin_vel_w=states.lin_vel_w,
-        body_ang_vel_w=states.ang_vel_w,
+    return kinematics.clip_from_qpos(
+        model,
+        qpos,
+        fps=fps,
         contacts=robot_stance(model, qpos, fps=fps),
         provenance=provenance,
+        source_fps=source_fps,
     )
 
 

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from robostriker.mocap import rotations as rot
+from robostriker.retarget import g1_constants
+from robostriker.retarget.clip import RobotClip
 from robostriker.retarget.post import angular_velocity_w, finite_difference
 
 FloatArray = NDArray[np.float64]
@@ -62,4 +65,51 @@ def body_states(model: mujoco.MjModel, qpos: FloatArray, *, fps: float) -> BodyS
         quat_w=quat,
         lin_vel_w=finite_difference(pos, fps=fps),
         ang_vel_w=angular_velocity_w(quat, fps=fps),
+    )
+
+
+def clip_from_qpos(
+    model: mujoco.MjModel,
+    qpos: FloatArray,
+    *,
+    fps: float,
+    contacts: NDArray[np.bool_],
+    provenance: dict[str, Any] | None = None,
+    source_fps: float | None = None,
+    human_names: tuple[str, ...] = (),
+    human_pos_w: FloatArray | None = None,
+) -> RobotClip:
+    """A robot clip whose every derived array comes from ``qpos``: body poses by forward kinematics,
+    velocities by central differences, quaternions continuous in time.
+
+    Args:
+        model: The G1 model (its joints in the official order).
+        qpos: (T, 36) configurations: root position [m], root quaternion (w, x, y, z), 29 joints [rad].
+        fps: Frame rate [Hz].
+        contacts: (T, 2) stance flags of the left and right foot.
+        provenance: Stored with the clip.
+        source_fps: The source's rate [Hz] (default ``fps``).
+        human_names, human_pos_w: The source skeleton to store beside the robot, if any.
+    """
+    qpos = np.array(qpos, dtype=np.float64)
+    qpos[:, 3:7] = rot.make_continuous(rot.normalize(qpos[:, 3:7]), axis=0)
+    states = body_states(model, qpos, fps=fps)
+    joint_pos = qpos[:, 7:]
+    return RobotClip(
+        fps=float(fps),
+        source_fps=float(fps if source_fps is None else source_fps),
+        joint_names=g1_constants.JOINT_NAMES,
+        body_names=states.names,
+        root_pos=qpos[:, :3],
+        root_quat=qpos[:, 3:7],
+        joint_pos=joint_pos,
+        joint_vel=finite_difference(joint_pos, fps=fps),
+        body_pos_w=states.pos_w,
+        body_quat_w=states.quat_w,
+        body_lin_vel_w=states.lin_vel_w,
+        body_ang_vel_w=states.ang_vel_w,
+        contacts=np.asarray(contacts, dtype=bool),
+        provenance=dict(provenance or {}),
+        human_names=human_names,
+        human_pos_w=human_pos_w,
     )

@@ -8,16 +8,14 @@ original back.
 
 from __future__ import annotations
 
-import dataclasses
 import re
 
 import mujoco
 import numpy as np
 
-from robostriker.mocap import rotations as rot
-from robostriker.retarget import g1_constants, g1_model, post
+from robostriker.retarget import g1_constants, g1_model
 from robostriker.retarget.clip import RobotClip
-from robostriker.retarget.kinematics import body_states
+from robostriker.retarget.kinematics import clip_from_qpos
 
 _SIDE = re.compile(r"^(left|right)_")
 
@@ -31,9 +29,6 @@ def mirror_clip(clip: RobotClip, *, model: mujoco.MjModel | None = None) -> Robo
     if clip.joint_names != g1_constants.JOINT_NAMES:
         raise ValueError("clip: mirroring needs the G1's 29 joints in the official order")
     model = model if model is not None else g1_model.load_model(scene=True)
-    qpos = g1_model.mirror_qpos(clip.qpos)
-    states = body_states(model, qpos, fps=clip.fps)
-    human_names = clip.human_names
     human_pos = None
     if clip.human_pos_w is not None:
         reflected = clip.human_pos_w * np.array([1.0, -1.0, 1.0])
@@ -41,18 +36,13 @@ def mirror_clip(clip: RobotClip, *, model: mujoco.MjModel | None = None) -> Robo
         # Each side's joint takes the reflected trajectory of its opposite.
         order = [index.get(_swap_side(n), i) for i, n in enumerate(clip.human_names)]
         human_pos = reflected[:, order]
-    return dataclasses.replace(
-        clip,
-        root_pos=qpos[:, :3],
-        root_quat=rot.make_continuous(qpos[:, 3:7]),
-        joint_pos=qpos[:, 7:],
-        joint_vel=post.finite_difference(qpos[:, 7:], fps=clip.fps),
-        body_pos_w=states.pos_w,
-        body_quat_w=states.quat_w,
-        body_lin_vel_w=states.lin_vel_w,
-        body_ang_vel_w=states.ang_vel_w,
+    return clip_from_qpos(
+        model,
+        g1_model.mirror_qpos(clip.qpos),
+        fps=clip.fps,
         contacts=clip.contacts[:, ::-1].copy(),
-        human_names=human_names,
-        human_pos_w=human_pos,
         provenance={**clip.provenance, "mirrored": not clip.provenance.get("mirrored", False)},
+        source_fps=clip.source_fps,
+        human_names=clip.human_names,
+        human_pos_w=human_pos,
     )

@@ -20,7 +20,7 @@ from robostriker.retarget.clip import RobotClip
 from robostriker.retarget.config import RetargetConfig
 from robostriker.retarget.human import HumanInput
 from robostriker.retarget.ik import MinkRetargeter
-from robostriker.retarget.kinematics import body_states, robot_body_names
+from robostriker.retarget.kinematics import clip_from_qpos
 from robostriker.retarget.metrics import lowest_over_clip
 from robostriker.retarget.robot_geometry import frame_id, rest_geometry
 from robostriker.retarget.targets import SIDES, TargetSet, build_targets
@@ -197,27 +197,16 @@ def retarget_human(
         np.round(np.arange(T_out) / fps_out * human.fps).astype(np.int64), human.num_frames - 1
     )
     contacts_out = stance[src_index]
-    states = body_states(model, out_q, fps=fps_out)
-    joint_pos = out_q[:, 7:]
     human_names = tuple(sorted(human.pos_w))
     human_pos = np.stack([human.pos_w[n] for n in human_names], axis=1)
-    human_out = post.resample_positions(human_pos, fps_in=human.fps, fps_out=fps_out)
-    clip = RobotClip(
-        fps=float(fps_out),
-        source_fps=float(human.fps),
-        joint_names=g1_constants.JOINT_NAMES,
-        body_names=robot_body_names(model),
-        root_pos=out_q[:, :3],
-        root_quat=rot.make_continuous(out_q[:, 3:7]),
-        joint_pos=joint_pos,
-        joint_vel=post.finite_difference(joint_pos, fps=fps_out),
-        body_pos_w=states.pos_w,
-        body_quat_w=states.quat_w,
-        body_lin_vel_w=states.lin_vel_w,
-        body_ang_vel_w=states.ang_vel_w,
+    clip = clip_from_qpos(
+        model,
+        out_q,
+        fps=fps_out,
         contacts=contacts_out,
+        source_fps=human.fps,
         human_names=human_names,
-        human_pos_w=human_out,
+        human_pos_w=post.resample_positions(human_pos, fps_in=human.fps, fps_out=fps_out),
     )
     t_end = time.perf_counter()
     m: dict[str, Any] = metrics.clip_metrics(
