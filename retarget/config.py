@@ -313,7 +313,8 @@ def _coerce(hint: Any, value: Any, *, path: str, where: str) -> Any:
     return value
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def read_toml(path: Path) -> dict[str, Any]:
+    """A TOML file as a dict; a syntax error is an InputError naming the file."""
     try:
         with path.open("rb") as f:
             return tomllib.load(f)
@@ -341,7 +342,7 @@ def load_config(
         layers.append(user)
     merged: dict[str, Any] = {}
     for layer_path in layers:
-        layer = _read_toml(layer_path)
+        layer = read_toml(layer_path)
         _check_keys(layer, RetargetConfig, path=str(layer_path))
         merged = _merge(merged, layer)
     return _build(RetargetConfig, merged, path=str(layers[-1]))
