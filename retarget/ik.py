@@ -470,6 +470,17 @@ def _geom_id(model: mujoco.MjModel, name: str, *, what: str) -> int:
     return gid
 
 
+#: Grid of the stored solution of each frame [rad, m]: far below any tolerance of the IK.
+SNAP = 1e-6
+
+
+def _snap(q: FloatArray) -> FloatArray:
+    """``q`` rounded to the :data:`SNAP` grid, with its quaternion renormalised."""
+    out = np.round(q / SNAP) * SNAP
+    out[3:7] /= np.linalg.norm(out[3:7])
+    return out
+
+
 class MinkRetargeter:
     """Solves a :class:`~.targets.TargetSet` frame by frame.
 
@@ -520,6 +531,9 @@ class MinkRetargeter:
         self.config = config
         self.frame_period = frame_period
         self.configuration = mink.Configuration(model)
+        limited = np.flatnonzero(model.jnt_limited.astype(bool))
+        self._hinge_qpos = model.jnt_qposadr[limited]
+        self._hinge_range = (model.jnt_range[limited, 0], model.jnt_range[limited, 1])
         self.names = [n for n, w in weights.items() if n in frame and (w.position > 0 or w.orientation > 0)]
         if not self.names:
             raise ValueError(
@@ -725,6 +739,17 @@ class MinkRetargeter:
         out[idx] = np.clip(out[idx], self.box.q_min, self.box.q_max)
         return out
 
+    def _snapped(self, q: FloatArray, prev: FloatArray | None) -> FloatArray:
+        """``q`` on the :data:`SNAP` grid, then clipped back into the velocity band around ``prev`` and
+        into the joint ranges, so that snapping (at most half a grid step) never breaks a limit."""
+        out = _snap(q)
+        idx = self.velocity_limit.qpos_idx
+        if prev is not None:
+            step = self.velocity_limit.max_step
+            out[idx] = np.clip(out[idx], prev[idx] - step, prev[idx] + step)
+        out[self._hinge_qpos] = np.clip(out[self._hinge_qpos], *self._hinge_range)
+        return out
+
     def solve(
         self,
         targets: TargetSet,
@@ -772,7 +797,12 @@ class MinkRetargeter:
                     iters[t] = self._iterate(self.config.max_iters, fallback=qpos[t - 1])
                 else:
                     iters[t] = self._iterate(self.config.max_iters)
-            qpos[t] = self.configuration.q
+            # Each frame's result is snapped to a 1e-6 grid before the next frame starts from it. Two runs
+            # over the same targets (a clip and a trimmed copy) that have come within far less than that
+            # of each other then continue bit for bit alike, instead of letting contacts amplify a
+            # rounding difference until the IK settles on another, equivalent arm or hip solution.
+            qpos[t] = self._snapped(self.configuration.q, qpos[t - 1] if t else None)
+            self.configuration.update(qpos[t])
         elapsed = time.perf_counter() - start
         if self._counts["relaxed"] or self._counts["unheld"]:
             logger.info(
