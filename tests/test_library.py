@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from robostriker.mocap.errors import InputError
-from robostriker.retarget import g1_constants, g1_model
+from robostriker.retarget import g1_model
 from robostriker.retarget.clip import RobotClip, load_clip, save_clip
-from robostriker.retarget.kinematics import body_states
+from robostriker.retarget.kinematics import clip_from_qpos
 from robostriker.retarget.library import PAUSE_ENV, Library, init_library, open_library
 from robostriker.retarget.library_lock import atomic_write, writer_lock
 from robostriker.retarget.library_stats import entries_table, plot_stats, releases_table
@@ -38,19 +38,10 @@ def base_clip() -> RobotClip:
     qpos = np.tile(g1_model.default_qpos(), (T, 1))
     qpos[:, 0] = np.linspace(0.0, 0.1, T)
     qpos[:, 7 + 3] += 0.2 * np.sin(np.linspace(0.0, np.pi, T))
-    states = body_states(g1_model.load_model(scene=True), qpos, fps=FPS)
-    return RobotClip(
+    return clip_from_qpos(
+        g1_model.load_model(scene=True),
+        qpos,
         fps=FPS,
-        joint_names=g1_constants.JOINT_NAMES,
-        body_names=states.names,
-        root_pos=qpos[:, :3],
-        root_quat=qpos[:, 3:7],
-        joint_pos=qpos[:, 7:],
-        joint_vel=np.gradient(qpos[:, 7:], 1 / FPS, axis=0),
-        body_pos_w=states.pos_w,
-        body_quat_w=states.quat_w,
-        body_lin_vel_w=states.lin_vel_w,
-        body_ang_vel_w=states.ang_vel_w,
         contacts=np.ones((T, 2), dtype=bool),
         provenance={"source": {"path": "synthetic.bvh", "sha256": "ab" * 32}, "mirror_of": None},
     )

@@ -18,7 +18,7 @@ import pytest
 from robostriker.mocap.errors import InputError
 from robostriker.retarget import g1_constants, g1_model, report_site
 from robostriker.retarget.clip import RobotClip, load_clip, save_clip
-from robostriker.retarget.kinematics import body_states
+from robostriker.retarget.kinematics import clip_from_qpos
 from robostriker.retarget.library import Entry, Library, init_library
 from robostriker.retarget.report_assets import SCRIPT, STYLE
 from robostriker.retarget.report_site import (
@@ -48,19 +48,10 @@ def make_clip(frames: int, *, slide: float = 0.0) -> RobotClip:
     kinematics; it stays in double stance throughout."""
     qpos = np.tile(g1_model.default_qpos(), (frames, 1))
     qpos[:, 0] = np.linspace(0.0, slide, frames)
-    states = body_states(g1_model.load_model(scene=True), qpos, fps=FPS)
-    return RobotClip(
+    return clip_from_qpos(
+        g1_model.load_model(scene=True),
+        qpos,
         fps=FPS,
-        joint_names=g1_constants.JOINT_NAMES,
-        body_names=states.names,
-        root_pos=qpos[:, :3],
-        root_quat=qpos[:, 3:7],
-        joint_pos=qpos[:, 7:],
-        joint_vel=np.gradient(qpos[:, 7:], 1 / FPS, axis=0),
-        body_pos_w=states.pos_w,
-        body_quat_w=states.quat_w,
-        body_lin_vel_w=states.lin_vel_w,
-        body_ang_vel_w=states.ang_vel_w,
         contacts=np.ones((frames, 2), dtype=bool),
         provenance={
             "source": {"path": "synthetic.bvh", "sha256": "ab" * 32},

@@ -12,7 +12,7 @@ from robostriker.mocap import rotations as rot
 from robostriker.mocap.errors import InputError
 from robostriker.retarget import g1_constants, g1_model
 from robostriker.retarget.clip import RobotClip, save_clip
-from robostriker.retarget.kinematics import body_states, robot_body_names
+from robostriker.retarget.kinematics import clip_from_qpos, robot_body_names
 from robostriker.retarget.library import init_library
 from robostriker.skills.reference import ReferenceMotion, RobotState
 from robostriker.skills.tracking import (
@@ -35,19 +35,10 @@ def make_clip(T: int, fps: float, *, sway: float = 0.3) -> RobotClip:
     qpos = np.tile(g1_model.default_qpos(), (T, 1))
     qpos[:, 0] = np.linspace(0.0, 0.2, T)
     qpos[:, 7 + 3] += sway * np.sin(np.linspace(0, np.pi, T))
-    states = body_states(model, qpos, fps=fps)
-    return RobotClip(
+    return clip_from_qpos(
+        model,
+        qpos,
         fps=fps,
-        joint_names=g1_constants.JOINT_NAMES,
-        body_names=states.names,
-        root_pos=qpos[:, :3],
-        root_quat=qpos[:, 3:7],
-        joint_pos=qpos[:, 7:],
-        joint_vel=np.gradient(qpos[:, 7:], 1 / fps, axis=0),
-        body_pos_w=states.pos_w,
-        body_quat_w=states.quat_w,
-        body_lin_vel_w=states.lin_vel_w,
-        body_ang_vel_w=states.ang_vel_w,
         contacts=np.ones((T, 2), dtype=bool),
         provenance={"source": {"path": "synthetic"}},
     )
