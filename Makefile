@@ -6,7 +6,7 @@ STAMP := $(VENV)/.robostriker-installed
 DEMO_OUT ?= out/demo
 SRC := mocap retarget skills strategy cli data tests benchmarks tools
 
-.PHONY: venv demo test test-all check typecheck fmt bench constraints clean
+.PHONY: venv demo test test-all check typecheck fmt bench constraints clean mjlab-env
 
 venv: $(STAMP)
 
@@ -47,6 +47,22 @@ bench: $(STAMP)
 
 constraints: $(STAMP)
 	{ head -2 constraints.txt; $(PY) -m pip freeze --exclude-editable | grep -v -i "^robostriker" | sort -f; } > constraints.txt.new && mv constraints.txt.new constraints.txt
+
+# mjlab (GPU training, `train tracker --backend mjlab`) pins its own mujoco, mujoco-warp and rsl-rl-lib,
+# so it gets an environment of its own; robostriker drives it as a subprocess and needs nothing of
+# itself installed there. torch goes in first (MJLAB_TORCH, from MJLAB_TORCH_INDEX when given: a CUDA
+# wheel index that suits the machine's driver) and is then pinned while mjlab installs: left free, pip
+# takes the newest torchvision (rsl-rl-lib wants one), which asks for a newer torch and so replaces the
+# one just chosen. mjlab 1.6.0 needs Python 3.10 to 3.13 (PYTHON=python3.12 picks one).
+MJLAB_VENV := .venv-mjlab
+MJLAB_TORCH ?= torch
+MJLAB_TORCH_INDEX ?=
+mjlab-env:
+	test -x $(MJLAB_VENV)/bin/python || $(PYTHON) -m venv $(MJLAB_VENV)
+	$(MJLAB_VENV)/bin/python -m pip install -q $(if $(MJLAB_TORCH_INDEX),--index-url $(MJLAB_TORCH_INDEX)) "$(MJLAB_TORCH)"
+	$(MJLAB_VENV)/bin/python -m pip install -q mjlab==1.6.0 \
+		"torch==$$($(MJLAB_VENV)/bin/python -c 'import torch; print(torch.__version__.split("+")[0])')"
+	$(MJLAB_VENV)/bin/python -c "import importlib.metadata as m; print('mjlab', m.version('mjlab'), 'ready in $(MJLAB_VENV)')"
 
 clean:
 	rm -rf $(VENV) out build .pytest_cache .mypy_cache .ruff_cache

@@ -16,6 +16,7 @@ import tyro
 
 from robostriker.cli.clip_commands import Export, Import, Plot, Render, Validate
 from robostriker.cli.library_commands import LibraryCmd
+from robostriker.cli.train_commands import EvalTracker, ExportPolicy, TrainTracker
 
 
 def _print_json(obj: object) -> None:
@@ -176,4 +177,7 @@ Command = (
     | Annotated[Plot, tyro.conf.subcommand("plot")]
     | Annotated[LibraryCmd, tyro.conf.subcommand("library")]
     | Annotated[RobotCmd, tyro.conf.subcommand("robot")]
+    | Annotated[TrainTracker, tyro.conf.subcommand("train-tracker")]
+    | Annotated[EvalTracker, tyro.conf.subcommand("eval-tracker")]
+    | Annotated[ExportPolicy, tyro.conf.subcommand("export-policy")]
 )

@@ -21,6 +21,8 @@ logger = logging.getLogger("robostriker")
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 1
 
+TWO_WORD_COMMANDS = {("train", "tracker"), ("eval", "tracker"), ("export", "policy")}
+
 
 def _split_global_flags(argv: Sequence[str]) -> tuple[list[str], bool, int]:
     """Strip ``--debug`` and ``-v``/``-q`` wherever they stand, so every subcommand accepts them."""
@@ -36,6 +38,10 @@ def _split_global_flags(argv: Sequence[str]) -> tuple[list[str], bool, int]:
             verbosity -= 1
         else:
             rest.append(arg)
+    # Two-word commands are single commands underneath (`train tracker` is `train-tracker`): `export`
+    # already takes a clip or library path, and a group with a single member is not a subcommand to tyro.
+    if tuple(rest[:2]) in TWO_WORD_COMMANDS:
+        rest = ["-".join(rest[:2]), *rest[2:]]
     return rest, debug, verbosity
 
 

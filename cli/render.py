@@ -109,3 +109,31 @@ def import_summary_text(outcomes: Sequence[Any]) -> str:
         for o in outcomes
     ]
     return to_text(records("import", cols, rows))
+
+
+def eval_table(result: Any) -> str:
+    """The figures of ``robostriker eval tracker`` as a table, one row per clip and one overall."""
+    rows = [
+        (
+            r.name,
+            r.episodes,
+            f"{r.success_rate:.1%}",
+            f"{r.body_pos_error_w:.4f}",
+            f"{r.body_pos_error_rel:.4f}",
+            f"{r.joint_error:.4f}",
+            f"{r.mean_episode_s:.2f}",
+        )
+        for r in (*result.clips, result.overall)
+    ]
+    columns = (
+        "clip",
+        "episodes",
+        "success",
+        "body pos err [m]",
+        "root-rel err [m]",
+        "joint err [rad]",
+        "mean episode [s]",
+    )
+    name = result.checkpoint.rsplit("/", 1)[-1]
+    text = to_text(records(f"tracker evaluation ({name})", columns, rows))
+    return "\n".join([text.rstrip("\n"), *(f"video: {v}" for v in result.videos)])

@@ -43,13 +43,24 @@ def conj(q: FloatArray) -> FloatArray:
     return out
 
 
+def cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross products of broadcastable (..., 3) arrays.
+
+    The same arithmetic as ``np.cross`` (so the same bits), without its axis handling, which costs more
+    than the products on the small batches of the tracking environment.
+    """
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+
+
 def rotate(q: FloatArray, v: FloatArray) -> FloatArray:
     """Rotate vectors ``v`` by unit quaternions ``q``."""
     w = q[..., :1]
     u = q[..., 1:]
     # v' = v + 2 w (u x v) + 2 u x (u x v): cheaper than two Hamilton products.
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * cross(u, v)
+    return v + w * t + cross(u, t)
 
 
 def normalize(q: FloatArray) -> FloatArray:

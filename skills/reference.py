@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from robostriker.mocap import rotations as rot
 from robostriker.mocap.errors import InputError
 from robostriker.retarget import g1_model
 from robostriker.retarget.clip import RobotClip, load_clip
@@ -120,6 +121,7 @@ class ReferenceMotion:
             **{f: np.concatenate([getattr(c, f) for c in resampled]).astype(dtype) for f in _FIELDS}
         )
         self.contacts: NDArray[np.bool_] = np.concatenate([c.contacts for c in resampled])
+        self._precompute_relative()
         logger.info(
             "reference: %d clips, %d frames at %g Hz (%.1f s)",
             len(self.names),
@@ -161,6 +163,19 @@ class ReferenceMotion:
             fps=fps,
             dtype=dtype,
         )
+
+    def _precompute_relative(self) -> None:
+        """Body poses in each frame's root frame, which the reward compares against at every step."""
+        q_inv = rot.conj(self.frames.root_quat)[:, None, :]
+        self.body_pos_b: FloatArray = rot.rotate(
+            q_inv, self.frames.body_pos_w - self.frames.root_pos[:, None, :]
+        )
+        self.body_quat_b: FloatArray = rot.mul(q_inv, self.frames.body_quat_w)
+
+    def relative(self, clip: IntArray, frame: IntArray) -> tuple[FloatArray, FloatArray]:
+        """(N, B, 3) body positions [m] and (N, B, 4) orientations in the reference root frame."""
+        rows = self.rows(clip, frame)[:, 0]
+        return self.body_pos_b[rows], self.body_quat_b[rows]
 
     @property
     def num_clips(self) -> int:

@@ -78,6 +78,8 @@ class TrackingRewardConfig:
             (starting value 10.0).
         soft_limit_factor: Fraction of each joint's range, centred on its midpoint, inside which no
             limit penalty applies (starting value 0.9).
+        self_collision_weight: Weight per penetrating robot-robot contact (starting value 0.1).
+        ground_contact_weight: Weight per floor contact of a geom other than the soles (starting value 0.1).
     """
 
     root_pos: TrackingTerm = TrackingTerm(0.5, 0.3)
@@ -89,6 +91,8 @@ class TrackingRewardConfig:
     action_rate_weight: float = 0.1
     joint_limit_weight: float = 10.0
     soft_limit_factor: float = 0.9
+    self_collision_weight: float = 0.1
+    ground_contact_weight: float = 0.1
 
     def __post_init__(self) -> None:
         if not 0.0 < self.soft_limit_factor <= 1.0:
@@ -124,13 +128,28 @@ def root_relative_bodies(state: RobotState) -> tuple[FloatArray, FloatArray]:
     return pos_b, quat_b
 
 
-def tracking_errors(state: RobotState, ref: RobotState) -> dict[str, FloatArray]:
-    """The squared error of each tracking term (see the module docstring), each (N,)."""
+def tracking_errors(
+    state: RobotState,
+    ref: RobotState,
+    *,
+    ref_relative: tuple[FloatArray, FloatArray] | None = None,
+    with_relative: bool = False,
+) -> dict[str, FloatArray]:
+    """The squared error of each tracking term (see the module docstring), each (N,).
+
+    Args:
+        state: The simulated robots, leading shape (N,).
+        ref: The reference at the same step.
+        ref_relative: The reference's root-relative body poses, if already known (they depend only on
+            the clip frame, so a reference can precompute them).
+        with_relative: Also return the robots' and the reference's root-relative body positions
+            (``"pos_b"``, ``"ref_pos_b"``, each (N, B, 3) [m]), for error metrics in metres.
+    """
     pos_b, quat_b = root_relative_bodies(state)
-    ref_pos_b, ref_quat_b = root_relative_bodies(ref)
+    ref_pos_b, ref_quat_b = root_relative_bodies(ref) if ref_relative is None else ref_relative
     root_angle = rot.angle(rot.mul(rot.conj(ref.root_quat), state.root_quat))
     body_angle = rot.angle(rot.mul(rot.conj(ref_quat_b), quat_b))
-    return {
+    out = {
         "root_pos": np.sum((state.root_pos - ref.root_pos) ** 2, axis=-1),
         "root_ori": root_angle**2,
         "body_pos": np.mean(np.sum((pos_b - ref_pos_b) ** 2, axis=-1), axis=-1),
@@ -138,6 +157,19 @@ def tracking_errors(state: RobotState, ref: RobotState) -> dict[str, FloatArray]
         "body_lin_vel": np.mean(np.sum((state.body_lin_vel_w - ref.body_lin_vel_w) ** 2, axis=-1), axis=-1),
         "body_ang_vel": np.mean(np.sum((state.body_ang_vel_w - ref.body_ang_vel_w) ** 2, axis=-1), axis=-1),
     }
+    if with_relative:
+        out["pos_b"] = pos_b
+        out["ref_pos_b"] = ref_pos_b
+    return out
+
+
+def reward_from_errors(
+    errors: dict[str, FloatArray], cfg: TrackingRewardConfig = TrackingRewardConfig()
+) -> tuple[FloatArray, dict[str, FloatArray]]:
+    """The tracking reward from :func:`tracking_errors`: (N,) total and each weighted term (N,)."""
+    terms = {name: term(errors[name]) for name, term in cfg.terms.items()}
+    total = np.sum(np.stack(list(terms.values())), axis=0)
+    return total, terms
 
 
 def tracking_reward(
@@ -153,10 +185,7 @@ def tracking_reward(
     Returns:
         (N,) total tracking reward in [0, ``cfg.max_tracking_reward``], and each weighted term (N,).
     """
-    errors = tracking_errors(state, ref)
-    terms = {name: term(errors[name]) for name, term in cfg.terms.items()}
-    total = np.sum(np.stack(list(terms.values())), axis=0)
-    return total, terms
+    return reward_from_errors(tracking_errors(state, ref), cfg)
 
 
 def action_rate(action: FloatArray, prev_action: FloatArray) -> FloatArray:
@@ -185,8 +214,19 @@ def regularisation_penalty(
     prev_action: FloatArray,
     joint_pos: FloatArray,
     cfg: TrackingRewardConfig = TrackingRewardConfig(),
+    *,
+    self_contacts: FloatArray | None = None,
+    ground_contacts: FloatArray | None = None,
 ) -> tuple[FloatArray, dict[str, FloatArray]]:
     """The weighted regularisation terms, to be subtracted from the tracking reward.
+
+    Args:
+        action: (N, A) actions.
+        prev_action: (N, A) previous actions.
+        joint_pos: (N, 29) joint angles [rad].
+        cfg: Weights.
+        self_contacts: (N,) penetrating robot-robot contacts (none if omitted).
+        ground_contacts: (N,) floor contacts of geoms other than the soles (none if omitted).
 
     Returns:
         (N,) total penalty (non-negative) and each weighted term (N,).
@@ -196,7 +236,12 @@ def regularisation_penalty(
         "joint_limit": cfg.joint_limit_weight
         * joint_limit_violation(joint_pos, factor=cfg.soft_limit_factor),
     }
-    return terms["action_rate"] + terms["joint_limit"], terms
+    zeros = np.zeros(joint_pos.shape[0])
+    terms["self_collision"] = cfg.self_collision_weight * (zeros if self_contacts is None else self_contacts)
+    terms["ground_contact"] = cfg.ground_contact_weight * (
+        zeros if ground_contacts is None else ground_contacts
+    )
+    return np.sum(np.stack(list(terms.values())), axis=0), terms
 
 
 @dataclass(frozen=True)

@@ -199,8 +199,12 @@ def test_regularisation_is_zero_at_rest_and_grows_with_excursion() -> None:
     a = np.zeros((2, 29))
     default = np.tile(ActionConfig().default_joint_pos, (2, 1))
     total, terms = regularisation_penalty(a, a, default, cfg)
-    assert set(terms) == {"action_rate", "joint_limit"}
+    assert set(terms) == {"action_rate", "joint_limit", "self_collision", "ground_contact"}
     np.testing.assert_array_equal(total, 0.0)
+    contacts = regularisation_penalty(
+        a, a, default, cfg, self_contacts=np.array([0.0, 2.0]), ground_contacts=np.array([3.0, 0.0])
+    )[0]
+    np.testing.assert_allclose(contacts, [3.0 * cfg.ground_contact_weight, 2.0 * cfg.self_collision_weight])
     b = a.copy()
     b[1, 3] = 0.5
     np.testing.assert_allclose(regularisation_penalty(b, a, default, cfg)[1]["action_rate"], [0.0, 0.025])

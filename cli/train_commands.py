@@ -1,0 +1,163 @@
+"""`train tracker`, `eval tracker` and `export policy`: Stage I from the command line."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+
+@dataclass(frozen=True)
+class TrainTracker:
+    """Train a motion tracker (PPO, rsl-rl-lib) on the clips of a library release; writes RUN/."""
+
+    library: tyro.conf.Positional[Path | None] = None
+    """Motion library folder (omit with --resume)."""
+    version: str | None = None
+    """Library release, e.g. v1.0.0 (required for a new run)."""
+    clips: tuple[str, ...] = ()
+    """Clip names (default: every clip of the release)."""
+    tags: tuple[str, ...] = ()
+    """Train on the clips carrying any of these tags."""
+    out: Annotated[Path | None, tyro.conf.arg(aliases=["-o"])] = None
+    """Run folder (config, metrics.csv, TensorBoard logs, checkpoints)."""
+    envs: int = 128
+    """Environments stepped together."""
+    iterations: int | None = None
+    """PPO iterations in all (default 1000; with --resume, the saved count)."""
+    seed: int = 0
+    """Seed of everything random in the run."""
+    threads: int | None = None
+    """Physics threads (default: the CPUs this process may use)."""
+    torch_threads: int = 1
+    """Threads of the network updates. One is the robust choice on a shared CPU: with more, torch's
+    OpenMP workers stall whenever another process holds a core (measured: 5 to 15 times slower updates)."""
+    save_every: int = 50
+    """Iterations between checkpoints."""
+    init_noise_std: float = 0.5
+    """Initial action standard deviation of the policy."""
+    randomize: bool = True
+    """Domain randomisation (friction, masses, gains, pushes)."""
+    resume: Path | None = None
+    """Continue the run in this folder from its newest checkpoint."""
+    backend: Literal["cpu", "mjlab"] = "cpu"
+    """cpu: this toolkit's MuJoCo environment; mjlab: export the release and run mjlab's G1 tracking task."""
+
+    def run(self) -> int:
+        from robostriker.mocap.errors import InputError
+        from robostriker.skills.train import run_backend
+
+        backend = self.backend if self.resume is None else run_backend(self.resume)
+        if backend == "mjlab":
+            from robostriker.skills.mjlab_launch import launch_from_cli
+
+            return launch_from_cli(self)
+        if self.resume is not None:
+            from robostriker.skills.train import train
+
+            last = train(None, self.resume, resume=True, iterations=self.iterations, on_iteration=_progress())
+            sys.stdout.write(f"{last}\n")
+            return 0
+        if self.library is None or self.version is None or self.out is None:
+            raise InputError("train tracker: LIBRARY, --version and -o RUN are required (or --resume RUN)")
+        from robostriker.skills.env import TrackingEnvConfig
+        from robostriker.skills.ppo_config import PPOConfig
+        from robostriker.skills.randomization import DomainRandomizationConfig
+        from robostriker.skills.train import TrainConfig, train
+
+        cfg = TrainConfig(
+            library=str(self.library),
+            version=self.version,
+            clips=self.clips,
+            tags=self.tags,
+            iterations=self.iterations or 1000,
+            save_every=self.save_every,
+            torch_threads=self.torch_threads,
+            env=TrackingEnvConfig(
+                num_envs=self.envs,
+                seed=self.seed,
+                threads=self.threads,
+                randomization=DomainRandomizationConfig(enabled=self.randomize),
+            ),
+            ppo=PPOConfig(init_noise_std=self.init_noise_std),
+        )
+        last = train(cfg, self.out, on_iteration=_progress())
+        sys.stdout.write(f"{last}\n")
+        return 0
+
+
+def _progress() -> Callable[[dict[str, object]], None]:
+    """A progress printer: one line per iteration on stderr (iteration, steps/s, reward, length, success)."""
+
+    def show(row: dict[str, object]) -> None:
+        sys.stderr.write(
+            f"it {row['iteration']:>5}  {row['steps_per_s']:7.0f} steps/s  reward {row['mean_reward']:6.3f}  "
+            f"ep len {row['episode_length']:6.1f}  success {row['success']:.2f}\n"
+        )
+
+    return show
+
+
+@dataclass(frozen=True)
+class EvalTracker:
+    """Evaluate a trained tracker: success rate and tracking errors per clip and overall."""
+
+    run_dir: tyro.conf.Positional[Path]
+    """Run folder."""
+    clips: tuple[str, ...] = ()
+    """Clips to evaluate (default: the run's clips)."""
+    episodes: int = 64
+    """Episodes per clip, each from a random start time."""
+    render: Path | None = None
+    """Write one MP4 per clip here: the policy next to the reference."""
+    checkpoint: Path | None = None
+    """A checkpoint file (default: the run's newest)."""
+    randomize: bool = False
+    """Keep domain randomisation (pushes included) during evaluation."""
+    seed: int = 1
+    """Seed of the start times."""
+    json: bool = False
+    """Print the figures as JSON."""
+
+    def run(self) -> int:
+        from robostriker.cli.render import eval_table
+        from robostriker.skills.evaluate import evaluate
+
+        result = evaluate(
+            self.run_dir,
+            clips=self.clips or None,
+            episodes=self.episodes,
+            checkpoint=self.checkpoint,
+            randomize=self.randomize,
+            seed=self.seed,
+            render_dir=self.render,
+        )
+        if self.json:
+            sys.stdout.write(json.dumps(result.to_dict(), indent=2) + "\n")
+        else:
+            sys.stdout.write(eval_table(result) + "\n")
+        return 0
+
+
+@dataclass(frozen=True)
+class ExportPolicy:
+    """Export a trained tracker's policy as ONNX, with the metadata a deployment needs."""
+
+    run_dir: tyro.conf.Positional[Path]
+    """Run folder (a CPU run of this toolkit or an mjlab run)."""
+    out: Annotated[Path, tyro.conf.arg(aliases=["-o"])] = Path("policy.onnx")
+    """Output .onnx file."""
+    checkpoint: Path | None = None
+    """A checkpoint file (default: the run's newest)."""
+
+    def run(self) -> int:
+        from robostriker.skills.export_policy import export_onnx
+
+        path = export_onnx(self.run_dir, self.out, checkpoint=self.checkpoint)
+        sys.stdout.write(f"{path}\n")
+        return 0

@@ -1,0 +1,339 @@
+"""Evaluation of a trained tracker: success rate and tracking errors, per clip and overall.
+
+Each clip is evaluated on its own batch of environments. Every environment plays one episode from a
+uniformly random start time with the policy's mean action, until the clip ends (or the 10 s limit), or
+an early termination ends it first. An episode is a success when no early termination happened.
+
+Errors are averaged over every control step of every episode, successful or not:
+
+- global body position error: mean over the 30 bodies of ``||p_b - p_b_ref||`` in the world [m];
+- root-relative body position error: the same with both poses expressed in their own root frame [m];
+- joint error: mean over the 29 joints of ``|q_j - q_j_ref|`` [rad].
+
+Domain randomisation (pushes included) is off unless asked for, so that the figures measure tracking.
+
+Runs of both training backends are evaluated here, in this toolkit's environment: an mjlab-trained actor
+sees the observation of mjlab's task (:mod:`robostriker.skills.mjlab_obs`), so where a policy was trained
+does not change how it is measured.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from robostriker.mocap.errors import InputError
+from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
+from robostriker.skills.randomization import DomainRandomizationConfig
+from robostriker.skills.reference import ReferenceMotion
+from robostriker.skills.sampling import AdaptiveSamplingConfig
+from robostriker.skills.train import build_policy, checkpoints, read_config, run_backend
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ClipEval:
+    """Figures of one clip (or of all of them, ``name == "overall"``).
+
+    Attributes:
+        name: Clip name.
+        episodes: Episodes run.
+        success_rate: Share of episodes without early termination.
+        body_pos_error_w: Mean global body position error [m].
+        body_pos_error_rel: Mean root-relative body position error [m].
+        joint_error: Mean absolute joint error [rad].
+        mean_episode_s: Mean episode duration [s].
+    """
+
+    name: str
+    episodes: int
+    success_rate: float
+    body_pos_error_w: float
+    body_pos_error_rel: float
+    joint_error: float
+    mean_episode_s: float
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    run: str
+    checkpoint: str
+    clips: tuple[ClipEval, ...]
+    overall: ClipEval
+    videos: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What a run folder says about its evaluation: the release, the environment and the policy.
+
+    Attributes:
+        library: Library folder.
+        version: Library release.
+        clips: The run's clips (empty: all of the release's, or those of ``tags``).
+        tags: The run's clip tags.
+        env: The run's environment settings (episode count, seed, randomisation and sampling are
+            replaced by :func:`evaluate`).
+        torch_threads: Threads of the network evaluation.
+        checkpoint: The checkpoint evaluated.
+        policy: Builds, for one environment, the module that maps its observation to actions.
+    """
+
+    library: str
+    version: str
+    clips: tuple[str, ...]
+    tags: tuple[str, ...]
+    env: TrackingEnvConfig
+    torch_threads: int
+    checkpoint: Path
+    policy: Callable[[TrackingEnv], torch.nn.Module]
+
+
+def _cpu_plan(run: Path, checkpoint: str | os.PathLike[str] | None) -> _Plan:
+    """A run of this toolkit's own trainer (:mod:`robostriker.skills.train`)."""
+    cfg = read_config(run)
+    if checkpoint is None:
+        found = checkpoints(run)
+        if not found:
+            raise InputError("the run has no checkpoint yet", path=run)
+        checkpoint = found[-1][1]
+    actor, _ = build_policy(cfg, Path(checkpoint))
+    return _Plan(
+        library=cfg.library,
+        version=cfg.version,
+        clips=tuple(cfg.clips),
+        tags=tuple(cfg.tags),
+        env=cfg.env,
+        torch_threads=cfg.torch_threads,
+        checkpoint=Path(checkpoint),
+        policy=lambda env: actor,
+    )
+
+
+def _mjlab_plan(run: Path, checkpoint: str | os.PathLike[str] | None) -> _Plan:
+    """A run of ``train tracker --backend mjlab``: its release clip, our default environment (mjlab's
+    task has the same robot, gains, action scale and control period) and its actor behind
+    :class:`~robostriker.skills.mjlab_obs.MjlabPolicyAdapter`, which feeds it mjlab's observation."""
+    from robostriker.skills.mjlab_obs import MjlabPolicyAdapter
+    from robostriker.skills.mjlab_policy import load_actor
+
+    loaded = load_actor(run, checkpoint=checkpoint)
+    try:
+        release = loaded.config["release"]
+        library, version = str(release["library"]), str(release["version"])
+        clips = tuple(str(c["name"]) for c in release["clips"])
+    except (KeyError, TypeError) as exc:
+        raise InputError(f"unreadable run config: no release {exc}", path=run / "config.json") from None
+    return _Plan(
+        library=library,
+        version=version,
+        clips=clips,
+        tags=(),
+        env=TrackingEnvConfig(),
+        # The CPU trainer's default: one thread is the robust choice on a shared CPU.
+        torch_threads=1,
+        checkpoint=loaded.checkpoint,
+        policy=lambda env: MjlabPolicyAdapter(loaded.module, env, loaded.task),
+    )
+
+
+def evaluate(
+    run_dir: str | os.PathLike[str],
+    *,
+    clips: tuple[str, ...] | None = None,
+    episodes: int = 64,
+    checkpoint: str | os.PathLike[str] | None = None,
+    randomize: bool = False,
+    seed: int = 1,
+    render_dir: str | os.PathLike[str] | None = None,
+) -> EvalResult:
+    """Evaluate the newest (or the given) checkpoint of a run on its clips (or on ``clips``).
+
+    The run may come from either backend (``config.json``'s ``"backend"``): a CPU run is evaluated in the
+    environment it was trained in (its own settings), an mjlab run in this toolkit's default environment,
+    its actor observing what mjlab's task would have shown it. Either way the figures are this module's.
+
+    Raises:
+        InputError: Not a run folder, no checkpoint, or a library, release or clip that is not there.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes: expected at least 1, got {episodes}")
+    run = Path(run_dir)
+    plan = _mjlab_plan(run, checkpoint) if run_backend(run) == "mjlab" else _cpu_plan(run, checkpoint)
+    torch.set_num_threads(plan.torch_threads)
+    reference = ReferenceMotion.from_library(
+        plan.library,
+        version=plan.version,
+        names=clips or plan.clips or None,
+        tags=None if clips else plan.tags or None,
+    )
+    env_cfg = dataclasses.replace(
+        plan.env,
+        num_envs=episodes,
+        seed=seed,
+        randomization=plan.env.randomization if randomize else DomainRandomizationConfig(enabled=False),
+        sampling=AdaptiveSamplingConfig(enabled=False),
+    )
+    results = []
+    videos = []
+    totals: dict[str, list[float]] = {"success": [], "w": [], "rel": [], "joint": [], "len": [], "steps": []}
+    for c_idx, name in enumerate(reference.names):
+        single = _single_clip(reference, c_idx)
+        env = TrackingEnv(single, env_cfg)
+        try:
+            figures, trace = run_episodes(env, plan.policy(env))
+        finally:
+            env.close()
+        figures.pop("tracking_return")
+        results.append(ClipEval(name=name, episodes=episodes, **figures))
+        for key, value in (
+            ("success", figures["success_rate"]),
+            ("w", figures["body_pos_error_w"]),
+            ("rel", figures["body_pos_error_rel"]),
+            ("joint", figures["joint_error"]),
+            ("len", figures["mean_episode_s"]),
+        ):
+            totals[key].append(value)
+        totals["steps"].append(trace["steps"])
+        if render_dir is not None:
+            videos.append(str(_render(trace, single, Path(render_dir) / f"{name}.mp4")))
+        logger.info(
+            "%s: success %.2f, body error %.3f m", name, figures["success_rate"], figures["body_pos_error_w"]
+        )
+    steps = np.asarray(totals["steps"], dtype=float)
+    weights = steps / steps.sum()
+    overall = ClipEval(
+        name="overall",
+        episodes=episodes * len(results),
+        success_rate=float(np.mean(totals["success"])),
+        body_pos_error_w=float(np.dot(weights, totals["w"])),
+        body_pos_error_rel=float(np.dot(weights, totals["rel"])),
+        joint_error=float(np.dot(weights, totals["joint"])),
+        mean_episode_s=float(np.mean(totals["len"])),
+    )
+    return EvalResult(
+        run=str(run),
+        checkpoint=str(plan.checkpoint),
+        clips=tuple(results),
+        overall=overall,
+        videos=tuple(videos),
+    )
+
+
+def _single_clip(reference: ReferenceMotion, index: int) -> ReferenceMotion:
+    """A view of one clip of a reference as a reference of its own."""
+    single = object.__new__(ReferenceMotion)
+    start, length = int(reference.offsets[index]), int(reference.lengths[index])
+    rows = slice(start, start + length)
+    single.names = (reference.names[index],)
+    single.body_names = reference.body_names
+    single.fps = reference.fps
+    single.lengths = np.array([length], dtype=np.int64)
+    single.offsets = np.array([0], dtype=np.int64)
+    single.frames = type(reference.frames)(
+        **{f.name: getattr(reference.frames, f.name)[rows] for f in dataclasses.fields(reference.frames)}
+    )
+    # Every other per-frame array (the contacts, and whatever the reference precomputes per frame, such
+    # as its root-relative body poses) is cut the same way, so that the view stays complete when
+    # ReferenceMotion gains such a cache.
+    total = int(reference.lengths.sum())
+    for key, value in vars(reference).items():
+        if key not in vars(single) and isinstance(value, np.ndarray) and value.shape[:1] == (total,):
+            setattr(single, key, value[rows])
+    return single
+
+
+def run_episodes(
+    env: TrackingEnv, actor: torch.nn.Module, *, starts: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[dict[str, float], dict[str, Any]]:
+    """One episode per environment with the policy's mean action.
+
+    Args:
+        env: The environments; each plays one episode from its current state, or from ``starts``.
+        actor: Maps the observation TensorDict to actions.
+        starts: (clip indices, frame indices), one pair per environment.
+
+    Returns:
+        The figures of :class:`ClipEval` (plus ``tracking_return``, the mean over episodes of the summed
+        tracking reward), and env 0's trajectory for rendering.
+    """
+    n = env.num_envs
+    if starts is not None:
+        env.restart(*starts)
+    active = np.ones(n, dtype=bool)
+    success = np.zeros(n, dtype=bool)
+    length = np.zeros(n)
+    returns = np.zeros(n)
+    tracking_names = tuple(env.env_cfg.reward.terms)
+    sums = {"body_pos_w": 0.0, "body_pos_rel": 0.0, "joint": 0.0}
+    count = 0
+    qpos = [env.sim.state.qpos[0].copy()]
+    frames = [int(env.frame[0])]
+    recording = True
+    obs = env.get_observations()
+    for _ in range(int(env.max_episode_length) + 1):
+        if not active.any():
+            break
+        with torch.inference_mode():
+            actions = actor(obs)
+        obs, _, _, _ = env.step(actions)
+        for key in sums:
+            sums[key] += float(env.last_errors[key][active].sum())
+        returns[active] += sum((env.last_terms[k] for k in tracking_names), np.zeros(n))[active]
+        count += int(active.sum())
+        ended = env.ended
+        first = active[ended.env_ids]
+        ids = ended.env_ids[first]
+        success[ids] = ended.success[first]
+        length[ids] = ended.length[first]
+        if recording:
+            if 0 in ids:
+                recording = False
+            else:
+                qpos.append(env.sim.state.qpos[0].copy())
+                frames.append(int(env.frame[0]))
+        active[ids] = False
+    dt = env.env_cfg.control_dt
+    figures = {
+        "success_rate": float(success.mean()),
+        "body_pos_error_w": sums["body_pos_w"] / max(count, 1),
+        "body_pos_error_rel": sums["body_pos_rel"] / max(count, 1),
+        "joint_error": sums["joint"] / max(count, 1),
+        "mean_episode_s": float(length.mean() * dt),
+    }
+    return figures | {"tracking_return": float(returns.mean())}, {
+        "qpos": np.asarray(qpos),
+        "frames": np.asarray(frames),
+        "steps": count,
+    }
+
+
+def _render(trace: dict[str, Any], reference: ReferenceMotion, out: Path) -> Path:
+    """An MP4 of env 0's episode: the policy's G1, with the reference's body origins as a ghost."""
+    from robostriker.retarget import g1_model
+    from robostriker.retarget.kinematics import clip_from_qpos
+    from robostriker.retarget.render import render_clip
+
+    qpos = trace["qpos"]
+    ref_pos = reference.frames.body_pos_w[trace["frames"]]
+    clip = clip_from_qpos(
+        g1_model.load_model(scene=False),
+        qpos,
+        fps=reference.fps,
+        contacts=np.zeros((len(qpos), 2), dtype=bool),
+        human_names=tuple(reference.body_names),
+        human_pos_w=ref_pos,
+    )
+    return render_clip(clip, out, human_offset=0.0)

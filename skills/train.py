@@ -1,0 +1,413 @@
+"""Training the Stage I tracker with rsl-rl-lib's PPO, with checkpoints that resume bit for bit.
+
+A run folder holds:
+
+- ``config.json``: the resolved :class:`TrainConfig` and the library release it read (clip names, ids,
+  manifest hash);
+- ``metrics.csv``: one row per iteration (reward, episode length, success, losses, throughput, and a hash of
+  the policy weights, which is how resumption is checked);
+- ``tb/``: TensorBoard event files with the same figures;
+- ``checkpoints/model_<iteration>.pt``: the policy, critic and optimiser, and everything that decides the
+  rest of the run: the environments' physics state, episode counters, samplers, and the numpy and torch
+  random states. A run killed at any moment and resumed from its newest checkpoint therefore repeats the
+  iterations after it exactly as the uninterrupted run would have run them.
+
+The loop is rsl-rl's ``OnPolicyRunner.learn`` unrolled (act, step, record, compute returns, update), so
+that a checkpoint can be cut between iterations and the run's own progress and metrics can be written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import io
+import logging
+import math
+import os
+import re
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.models import MLPModel
+
+from robostriker.mocap.atomic import atomic_path, atomic_write
+from robostriker.mocap.errors import InputError
+from robostriker.retarget.library import open_library
+from robostriker.skills import configio
+from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
+from robostriker.skills.observations import ObservationLayout
+from robostriker.skills.observations import layout as obs_layout
+from robostriker.skills.ppo_config import PPOConfig, runner_dict
+from robostriker.skills.reference import ReferenceMotion
+
+logger = logging.getLogger(__name__)
+
+CONFIG_FILE = "config.json"
+METRICS_FILE = "metrics.csv"
+_CKPT = re.compile(r"model_(\d+)\.pt$")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A tracker training run.
+
+    Attributes:
+        library: Motion library folder.
+        version: Release to train on.
+        clips: Clip names (all clips of the release when empty).
+        tags: Clip tags (any of them; all clips when empty).
+        iterations: PPO iterations in all (a resumed run continues up to this count).
+        save_every: Iterations between checkpoints (the last iteration is always saved).
+        keep_every: Checkpoints at multiples of this are kept; other old ones are pruned to the newest 3.
+        torch_threads: Threads for the network updates.
+        env: The environment.
+        ppo: The PPO hyperparameters.
+    """
+
+    library: str
+    version: str
+    clips: tuple[str, ...] = ()
+    tags: tuple[str, ...] = ()
+    iterations: int = 1000
+    save_every: int = 50
+    keep_every: int = 500
+    torch_threads: int = 1
+    env: TrackingEnvConfig = field(default_factory=TrackingEnvConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    def __post_init__(self) -> None:
+        if self.iterations < 1:
+            raise ValueError(f"iterations: expected at least 1, got {self.iterations}")
+        if self.save_every < 1:
+            raise ValueError(f"save_every: expected at least 1, got {self.save_every}")
+
+
+METRIC_COLUMNS = (
+    "iteration",
+    "env_steps",
+    "steps_per_s",
+    "mean_reward",
+    "tracking_reward",
+    "episode_tracking_reward",
+    "episode_length",
+    "success",
+    "episodes",
+    "value_loss",
+    "surrogate_loss",
+    "entropy",
+    "learning_rate",
+    "action_std",
+    "policy_hash",
+)
+
+
+def load_reference(cfg: TrainConfig) -> ReferenceMotion:
+    return ReferenceMotion.from_library(
+        cfg.library, version=cfg.version, names=cfg.clips or None, tags=cfg.tags or None
+    )
+
+
+def build(cfg: TrainConfig) -> tuple[TrackingEnv, PPO]:
+    """The environment and rsl-rl's PPO for a config (weights freshly initialised from the seed)."""
+    torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(cfg.env.seed)
+    env = TrackingEnv(load_reference(cfg), cfg.env)
+    # rsl-rl prints the networks on construction; that goes to the debug log instead of the terminal.
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        alg = PPO.construct_algorithm(env.get_observations(), env, runner_dict(cfg.ppo), "cpu")
+    logger.debug("%s", out.getvalue())
+    return env, alg
+
+
+def build_policy(cfg: TrainConfig, checkpoint: Path) -> tuple[MLPModel, ObservationLayout]:
+    """The actor of a checkpoint (rsl-rl's MLPModel, in eval mode) and the observation layout, without
+    building any environment."""
+    from tensordict import TensorDict
+
+    from robostriker.retarget import g1_constants as c
+
+    layout = obs_layout(num_joints=c.NUM_JOINTS, num_bodies=len(c.BODY_NAMES), horizon=cfg.env.horizon)
+    dummy = TensorDict(
+        {"actor": torch.zeros(1, layout.actor_dim), "critic": torch.zeros(1, layout.critic_dim)},
+        batch_size=[1],
+    )
+    actor_cfg = dict(runner_dict(cfg.ppo)["actor"])
+    actor_cfg.pop("class_name")
+    actor = MLPModel(dummy, {"actor": ["actor"], "critic": ["critic"]}, "actor", c.NUM_JOINTS, **actor_cfg)
+    payload = torch.load(checkpoint, weights_only=False, map_location="cpu")
+    actor.load_state_dict(payload["alg"]["actor_state_dict"])
+    return actor.eval(), layout
+
+
+def checkpoints(run_dir: str | os.PathLike[str]) -> list[tuple[int, Path]]:
+    """(iteration, path) of the checkpoints in a run folder, oldest first."""
+    folder = Path(run_dir) / "checkpoints"
+    found = [(int(m.group(1)), p) for p in folder.glob("model_*.pt") if (m := _CKPT.search(p.name))]
+    return sorted(found)
+
+
+def read_config(run_dir: str | os.PathLike[str]) -> TrainConfig:
+    """The :class:`TrainConfig` saved in a run folder."""
+    import json
+
+    path = Path(run_dir) / CONFIG_FILE
+    if not path.is_file():
+        raise InputError("not a tracker run folder (no config.json)", path=Path(run_dir))
+    try:
+        data = json.loads(path.read_text())
+        return configio.from_dict(TrainConfig, data["train"])
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"unreadable run config: {exc}", path=path) from None
+
+
+def run_backend(run_dir: str | os.PathLike[str]) -> str:
+    """``"cpu"`` or ``"mjlab"``: which backend trained the run in a folder (from its config.json)."""
+    import json
+
+    path = Path(run_dir) / CONFIG_FILE
+    if not path.is_file():
+        raise InputError("not a tracker run folder (no config.json)", path=Path(run_dir))
+    try:
+        return str(json.loads(path.read_text()).get("backend", "cpu"))
+    except ValueError as exc:
+        raise InputError(f"unreadable run config: {exc}", path=path) from None
+
+
+def policy_hash(alg: PPO) -> str:
+    """Short sha256 of the actor's weights and normaliser statistics."""
+    h = hashlib.sha256()
+    for name, tensor in sorted(alg.get_policy().state_dict().items()):
+        h.update(name.encode())
+        h.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+def _release_info(cfg: TrainConfig, env: TrackingEnv) -> dict[str, Any]:
+    library = open_library(cfg.library)
+    release = library.release_info(cfg.version)
+    entries = {e.name: e for e in release.entries}
+    return {
+        "library": str(Path(cfg.library).resolve()),
+        "version": cfg.version,
+        "manifest_sha256": release.manifest_sha256,
+        "clips": [
+            {"name": n, "id": entries[n].id, "frames": int(k)}
+            for n, k in zip(env.reference.names, env.reference.lengths, strict=True)
+        ],
+    }
+
+
+def _save_checkpoint(run_dir: Path, iteration: int, env: TrackingEnv, alg: PPO, cfg: TrainConfig) -> Path:
+    path = run_dir / "checkpoints" / f"model_{iteration:06d}.pt"
+    payload = {
+        "iteration": iteration,
+        "alg": alg.save(),
+        "learning_rate": alg.learning_rate,
+        "env": env.state_dict(),
+        "torch_rng": torch.get_rng_state(),
+        "format": "robostriker-tracker-1",
+    }
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
+    for it, old in checkpoints(run_dir)[:-3]:
+        if it % cfg.keep_every != 0:
+            old.unlink(missing_ok=True)
+    return path
+
+
+def load_checkpoint(path: Path, env: TrackingEnv | None, alg: PPO) -> int:
+    """Restore a checkpoint into ``alg`` (and ``env`` when given); returns its iteration."""
+    payload = torch.load(path, weights_only=False, map_location="cpu")
+    alg.load(payload["alg"], None, strict=True)
+    alg.learning_rate = payload["learning_rate"]
+    for group in alg.optimizer.param_groups:
+        group["lr"] = alg.learning_rate
+    if env is not None:
+        env.load_state_dict(payload["env"])
+        torch.set_rng_state(payload["torch_rng"])
+    return int(payload["iteration"])
+
+
+def _truncate_metrics(path: Path, last_iteration: int) -> None:
+    """Drop rows after ``last_iteration`` (written by a killed run after its last checkpoint)."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    keep = [rows[0]] + [r for r in rows[1:] if r and r[0].isdigit() and int(r[0]) <= last_iteration]
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(keep)
+    atomic_write(path, buf.getvalue())
+
+
+def train(
+    cfg: TrainConfig | None,
+    run_dir: str | os.PathLike[str],
+    *,
+    resume: bool = False,
+    iterations: int | None = None,
+    on_iteration: Callable[[dict[str, Any]], None] | None = None,
+) -> Path:
+    """Train (or continue training) a tracker; returns the newest checkpoint.
+
+    Args:
+        cfg: The run's config; ``None`` with ``resume`` reads it from the run folder.
+        run_dir: The run folder.
+        resume: Continue from the newest checkpoint in ``run_dir``.
+        iterations: With ``resume``, a new total iteration count (default: the saved one).
+        on_iteration: Called with each iteration's metrics row (progress display).
+
+    Raises:
+        InputError: A new run would overwrite an existing one, or a resumed run has no checkpoint.
+    """
+    run = Path(run_dir)
+    if resume:
+        saved = read_config(run)
+        cfg = saved if cfg is None else cfg
+        if iterations is not None:
+            cfg = TrainConfig(**{**cfg.__dict__, "iterations": iterations})
+        found = checkpoints(run)
+        if not found:
+            raise InputError("nothing to resume: the run has no checkpoint yet", path=run)
+    else:
+        if cfg is None:
+            raise ValueError("cfg: expected a TrainConfig for a new run, got None")
+        if (run / CONFIG_FILE).exists():
+            raise InputError(
+                "a run already exists here; continue it with --resume or pick another -o", path=run
+            )
+    env, alg = build(cfg)
+    start = 0
+    if resume:
+        start = load_checkpoint(found[-1][1], env, alg)
+        _truncate_metrics(run / METRICS_FILE, start)
+        logger.info("resuming %s at iteration %d", run, start)
+    else:
+        import json
+
+        config = {
+            "backend": "cpu",
+            "train": configio.to_dict(cfg),
+            "release": _release_info(cfg, env),
+            "rsl_rl": runner_dict(cfg.ppo),
+        }
+        config["observations"] = env.layout.as_dict()
+        atomic_write(run / CONFIG_FILE, json.dumps(config, indent=2, sort_keys=True) + "\n")
+        with open(run / METRICS_FILE, "w", newline="") as f:
+            csv.writer(f, lineterminator="\n").writerow(METRIC_COLUMNS)
+
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(run / "tb"), purge_step=start + 1 if resume else None)
+    steps = cfg.ppo.num_steps_per_env
+    last = found[-1][1] if resume else None
+    try:
+        obs = env.get_observations()
+        alg.train_mode()
+        for it in range(start + 1, cfg.iterations + 1):
+            row = _iteration(env, alg, obs_holder := [obs], steps=steps, it=it)
+            obs = obs_holder[0]
+            _write_row(run / METRICS_FILE, row)
+            for key in (
+                "mean_reward",
+                "tracking_reward",
+                "episode_tracking_reward",
+                "episode_length",
+                "success",
+                "value_loss",
+                "surrogate_loss",
+                "entropy",
+                "learning_rate",
+                "action_std",
+                "steps_per_s",
+            ):
+                value = row[key]
+                if isinstance(value, float) and math.isfinite(value):
+                    writer.add_scalar(f"train/{key}", value, it)
+            if on_iteration is not None:
+                on_iteration(row)
+            if it % cfg.save_every == 0 or it == cfg.iterations:
+                writer.flush()
+                last = _save_checkpoint(run, it, env, alg, cfg)
+    finally:
+        writer.close()
+        env.close()
+    if last is None:
+        raise InputError("the run is already complete; raise --iterations to continue it", path=run)
+    return last
+
+
+def _iteration(env: TrackingEnv, alg: PPO, obs_holder: list[Any], *, steps: int, it: int) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    obs = obs_holder[0]
+    rewards_sum = 0.0
+    tracking_sum = 0.0
+    tracking_names = tuple(env.env_cfg.reward.terms)
+    lengths: list[np.ndarray] = []
+    success: list[np.ndarray] = []
+    returns: list[np.ndarray] = []
+    with torch.inference_mode():
+        for _ in range(steps):
+            actions = alg.act(obs)
+            obs, rewards, dones, extras = env.step(actions)
+            alg.process_env_step(obs, rewards, dones, extras)
+            rewards_sum += float(rewards.sum())
+            tracking_sum += float(sum(env.last_terms[k].sum() for k in tracking_names))
+            lengths.append(env.ended.length)
+            success.append(env.ended.success)
+            returns.append(env.ended.tracking_return)
+        alg.compute_returns(obs)
+    collect = time.perf_counter() - t0
+    losses = alg.update()
+    obs_holder[0] = obs
+    ended_len = np.concatenate(lengths)
+    ended_ok = np.concatenate(success)
+    n = steps * env.num_envs
+    return {
+        "iteration": it,
+        "env_steps": it * n,
+        "steps_per_s": n / collect,
+        "mean_reward": rewards_sum / n / env.env_cfg.control_dt,
+        "tracking_reward": tracking_sum / n,
+        "episode_tracking_reward": float(np.concatenate(returns).mean()) if ended_len.size else float("nan"),
+        "episode_length": float(ended_len.mean()) if ended_len.size else float("nan"),
+        "success": float(ended_ok.mean()) if ended_ok.size else float("nan"),
+        "episodes": int(ended_len.size),
+        "value_loss": float(losses.get("value", losses.get("value_function", float("nan")))),
+        "surrogate_loss": float(losses.get("surrogate", float("nan"))),
+        "entropy": float(losses.get("entropy", float("nan"))),
+        "learning_rate": float(alg.learning_rate),
+        "action_std": float(alg.get_policy().output_std.detach().mean()),
+        "policy_hash": policy_hash(alg),
+    }
+
+
+def _write_row(path: Path, row: dict[str, Any]) -> None:
+    with open(path, "a", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerow(
+            [f"{row[k]:.6g}" if isinstance(row[k], float) else row[k] for k in METRIC_COLUMNS]
+        )
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def read_metrics(run_dir: str | os.PathLike[str]) -> list[dict[str, str]]:
+    """The rows of a run's ``metrics.csv``."""
+    with open(Path(run_dir) / METRICS_FILE, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def summarize(rows: Sequence[dict[str, str]]) -> str:
+    """One line about the newest iteration, for logs."""
+    if not rows:
+        return "no iterations yet"
+    r = rows[-1]
+    return f"iteration {r['iteration']}: reward {r['mean_reward']}, success {r['success']}"

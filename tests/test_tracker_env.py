@@ -1,0 +1,175 @@
+"""The batched tracking environment: physics state, resets, observations, sampling and randomisation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from robostriker.mocap import rotations as rot
+from robostriker.retarget import g1_constants as c
+from robostriker.retarget import g1_model
+from robostriker.retarget.kinematics import clip_from_qpos
+from robostriker.skills.env import TrackingEnv, TrackingEnvConfig, robot_state
+from robostriker.skills.randomization import DomainRandomizationConfig
+from robostriker.skills.reference import ReferenceMotion
+from robostriker.skills.sampling import AdaptiveSampler, AdaptiveSamplingConfig
+from robostriker.skills.sim import BatchedSim
+from robostriker.skills.tracking import TrackingRewardConfig, tracking_errors, tracking_reward
+
+NO_DR = DomainRandomizationConfig(enabled=False)
+
+
+def punch_clip(seconds: float = 1.0, fps: float = 50.0, *, amplitude: float = 1.0):  # type: ignore[no-untyped-def]
+    """A standing G1 that raises and lowers its left arm (forward kinematics of the project's model)."""
+    T = round(seconds * fps) + 1
+    qpos = np.tile(g1_model.default_qpos(), (T, 1))
+    phase = np.sin(np.linspace(0.0, np.pi, T))
+    shoulder = 7 + c.JOINT_NAMES.index("left_shoulder_pitch_joint")
+    elbow = 7 + c.JOINT_NAMES.index("left_elbow_joint")
+    qpos[:, shoulder] -= 0.8 * amplitude * phase
+    qpos[:, elbow] -= 0.5 * amplitude * phase
+    return clip_from_qpos(
+        g1_model.load_model(scene=False), qpos, fps=fps, contacts=np.ones((T, 2), dtype=bool)
+    )
+
+
+@pytest.fixture(scope="module")
+def reference() -> ReferenceMotion:
+    return ReferenceMotion([punch_clip(1.0), punch_clip(0.5)], names=["raise", "short"])
+
+
+def test_reset_places_every_robot_exactly_on_its_reference(reference: ReferenceMotion) -> None:
+    env = TrackingEnv(reference, TrackingEnvConfig(num_envs=6, threads=2, randomization=NO_DR))
+    try:
+        state = robot_state(env.sim)
+        ref = reference.state(env.clip, env.frame)
+        errors = tracking_errors(state, ref)
+        for name in ("root_pos", "root_ori", "body_pos", "body_ori"):
+            np.testing.assert_allclose(errors[name], 0.0, atol=1e-12, err_msg=name)
+        total, _ = tracking_reward(state, ref)
+        # Velocities come from the simulator (joint rates) against finite differences of the clip: equal
+        # to a small fraction of the sigmas, so the reward is all but the maximum.
+        np.testing.assert_allclose(total, TrackingRewardConfig().max_tracking_reward, rtol=1e-3)
+    finally:
+        env.close()
+
+
+def test_body_velocities_match_finite_differences_of_the_poses() -> None:
+    sim = BatchedSim(2, threads=1)
+    try:
+        q = np.tile(g1_model.default_qpos(), (2, 1))
+        q[:, 2] += 0.5  # In the air: no contact, the motion is smooth.
+        v = np.random.default_rng(0).normal(scale=0.5, size=(2, sim.base_model.nv))
+        sim.set_state(np.arange(2), q, v)
+        p0 = sim.state.xpos.copy()
+        dt = sim.base_model.opt.timestep
+        sim.step(sim.state.qpos[:, 7:].copy(), nstep=1)
+        sim.finish_gather()
+        fd = (sim.state.xpos - p0) / dt
+        # The integrator moves positions with the new velocities, so the difference quotient over one step
+        # is the velocity after it, up to the curvature of the rotations within the step (O(dt)).
+        np.testing.assert_allclose(fd, sim.state.lin_vel_w, atol=1e-2)
+        assert np.abs(sim.state.lin_vel_w).max() > 0.1
+    finally:
+        sim.close()
+
+
+def test_step_is_deterministic_and_independent_of_thread_count(reference: ReferenceMotion) -> None:
+    runs = []
+    for threads in (1, 2):
+        env = TrackingEnv(reference, TrackingEnvConfig(num_envs=5, threads=threads, seed=3))
+        actions = torch.from_numpy(np.random.default_rng(1).normal(scale=0.3, size=(10, 5, 29))).float()
+        rewards = [env.step(a)[1] for a in actions]
+        runs.append((torch.stack(rewards), env.get_observations()["critic"].clone()))
+        env.close()
+    torch.testing.assert_close(runs[0][0], runs[1][0], rtol=0, atol=0)
+    torch.testing.assert_close(runs[0][1], runs[1][1], rtol=0, atol=0)
+
+
+def test_observation_sizes_match_the_layout_and_are_finite(reference: ReferenceMotion) -> None:
+    env = TrackingEnv(reference, TrackingEnvConfig(num_envs=4, threads=1))
+    try:
+        obs = env.get_observations()
+        assert obs["actor"].shape == (4, env.layout.actor_dim) == (4, 269)
+        assert obs["critic"].shape == (4, env.layout.critic_dim)
+        for _ in range(5):
+            obs, rew, done, extras = env.step(torch.zeros(4, 29))
+        assert torch.isfinite(obs["critic"]).all() and torch.isfinite(rew).all()
+        assert extras["time_outs"].dtype == torch.bool and done.shape == (4,)
+    finally:
+        env.close()
+
+
+def test_reference_offset_in_the_actor_observation_is_in_the_base_frame(reference: ReferenceMotion) -> None:
+    env = TrackingEnv(reference, TrackingEnvConfig(num_envs=1, threads=1, randomization=NO_DR))
+    try:
+        names = [n for n, _ in env.layout.actor]
+        start = dict(zip(names, np.cumsum([0] + [k for _, k in env.layout.actor]), strict=False))
+        i = start["ref_root_pos_b"]
+        # On the reference, the offset of the current step is zero and the relative rotation is identity.
+        a = env.get_observations()["actor"][0].numpy()
+        np.testing.assert_allclose(a[i : i + 3], 0.0, atol=1e-6)
+        j = start["ref_root_rot6d_b"]
+        np.testing.assert_allclose(a[j : j + 6], [1, 0, 0, 1, 0, 0], atol=1e-6)
+        g = start["gravity_b"]
+        expected = rot.rotate(rot.conj(env.sim.state.qpos[0, 3:7]), np.array([0.0, 0.0, -1.0]))
+        np.testing.assert_allclose(a[g : g + 3], expected, atol=1e-6)
+    finally:
+        env.close()
+
+
+def test_falling_robot_terminates_and_the_clip_end_is_a_time_out(reference: ReferenceMotion) -> None:
+    env = TrackingEnv(reference, TrackingEnvConfig(num_envs=8, threads=2, randomization=NO_DR))
+    try:
+        failed = timed_out = 0
+        for _ in range(60):
+            # Actions that fling every joint to a limit: the robot falls.
+            _, _, done, extras = env.step(torch.full((8, 29), 4.0))
+            failed += int((done.bool() & ~extras["time_outs"]).sum())
+            timed_out += int(extras["time_outs"].sum())
+        assert failed > 0
+        # Starting exactly at the last usable frame, the next step reaches the clip's end: a time-out.
+        last = reference.lengths[0] - 2
+        env.reset_envs(np.arange(8), clip=np.zeros(8, np.int64), frame=np.full(8, last))
+        _, _, done, extras = env.step(torch.zeros(8, 29))
+        assert bool(extras["time_outs"].all()) and bool(done.all())
+        assert env.ended.success.all()
+    finally:
+        env.close()
+
+
+def test_adaptive_sampler_moves_starts_towards_failures() -> None:
+    sampler = AdaptiveSampler(np.array([251, 101]), fps=50.0, cfg=AdaptiveSamplingConfig(ema=0.5))
+    assert sampler.num_bins == 5 + 2
+    p0 = sampler.probabilities()
+    np.testing.assert_allclose(p0.sum(), 1.0)
+    for _ in range(10):
+        sampler.record_failures(np.array([0, 0, 0]), np.array([160, 170, 180]))  # bin 3 of clip 0
+        sampler.update()
+    p = sampler.probabilities()
+    np.testing.assert_allclose(p.sum(), 1.0)
+    assert p.argmax() == 3 and p[2] > p0[2] and p[0] < p0[0]
+    # The bin before a failure is raised too (its states lead into the failure); other clips are not.
+    assert p[2] > p[4]
+    clip, frame = sampler.sample(np.random.default_rng(0), 4000)
+    in_bin3 = (clip == 0) & (frame >= 150) & (frame < 200)
+    assert in_bin3.mean() > 0.5
+    assert np.all(frame < np.array([250, 100])[clip])
+
+
+def test_randomisation_changes_each_model_within_its_ranges() -> None:
+    from robostriker.skills.randomization import randomize_models
+
+    sim = BatchedSim(4, threads=1)
+    try:
+        cfg = DomainRandomizationConfig()
+        drawn = randomize_models(sim.models, sim.base_model, np.random.default_rng(0), cfg)
+        masses = np.array([m.body_mass[1:] / sim.base_model.body_mass[1:] for m in sim.models])
+        np.testing.assert_allclose(masses, drawn["mass_scale"])
+        assert masses.min() >= 0.9 and masses.max() <= 1.1 and len({tuple(r) for r in masses}) == 4
+        kp = np.array([m.actuator_gainprm[:, 0] / sim.base_model.actuator_gainprm[:, 0] for m in sim.models])
+        np.testing.assert_allclose(kp, drawn["kp"])
+        assert all(0.3 <= m.geom_friction[1:, 0].max() <= 1.6 for m in sim.models)
+    finally:
+        sim.close()

@@ -1,0 +1,205 @@
+"""Training the tracker end to end: learning signal, exact resumption after kill -9, evaluation, ONNX."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from robostriker.cli.main import main
+from robostriker.retarget.clip import save_clip
+from robostriker.retarget.library import init_library
+from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
+from robostriker.skills.ppo_config import PPOConfig
+from robostriker.skills.randomization import DomainRandomizationConfig
+from robostriker.skills.train import TrainConfig, checkpoints, read_metrics, train
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_tracker_env import punch_clip
+
+SMALL_PPO = PPOConfig(hidden_dims=(64, 64), num_steps_per_env=16, num_mini_batches=2, num_learning_epochs=3)
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A release with one 1 s clip: a standing G1 raising its arm."""
+    src = tmp_path_factory.mktemp("src")
+    save_clip(punch_clip(1.0), src / "raise.npz")
+    root = tmp_path_factory.mktemp("lib") / "lib"
+    lib = init_library(root)
+    lib.add([src / "raise.npz"], tags=["strike"], validate=False)
+    lib.release("v1.0.0", "one short clip")
+    return root
+
+
+def small_config(library: Path, *, iterations: int, envs: int = 16, **kw: object) -> TrainConfig:
+    return TrainConfig(
+        library=str(library),
+        version="v1.0.0",
+        iterations=iterations,
+        torch_threads=1,
+        env=TrackingEnvConfig(
+            num_envs=envs, threads=1, randomization=DomainRandomizationConfig(enabled=False)
+        ),
+        ppo=SMALL_PPO,
+        **kw,  # type: ignore[arg-type]
+    )
+
+
+def test_mean_tracking_reward_rises_beyond_the_early_spread(library: Path, tmp_path: Path) -> None:
+    """Training improves the policy's tracking reward by more than its early checkpoints differ.
+
+    Each checkpoint is judged by the deterministic policy from the same 32 start times, so the comparison
+    carries no exploration noise: the mean over episodes of the summed tracking reward, which grows both
+    with better tracking and with episodes that no longer end early.
+    """
+    from robostriker.skills.evaluate import run_episodes
+    from robostriker.skills.sampling import AdaptiveSamplingConfig
+    from robostriker.skills.train import build_policy, load_reference
+
+    cfg = small_config(library, iterations=45, save_every=5, keep_every=5)
+    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, init_noise_std=0.5))
+    train(cfg, tmp_path / "run")
+    env = TrackingEnv(
+        load_reference(cfg),
+        dataclasses.replace(cfg.env, num_envs=32, sampling=AdaptiveSamplingConfig(enabled=False)),
+    )
+    starts = (np.zeros(32, np.int64), np.arange(32, dtype=np.int64))
+    score = {}
+    try:
+        for it, path in checkpoints(tmp_path / "run"):
+            if it in (5, 10, 15, 40, 45):
+                actor, _ = build_policy(cfg, path)
+                score[it] = run_episodes(env, actor, starts=starts)[0]["tracking_return"]
+    finally:
+        env.close()
+    early = np.array([score[5], score[10], score[15]])
+    late = np.array([score[40], score[45]])
+    margin = 3.0 * early.std() + 5.0
+    assert late.min() > early.mean() + margin, score
+
+
+def test_new_run_refuses_to_overwrite_and_resume_needs_a_checkpoint(library: Path, tmp_path: Path) -> None:
+    from robostriker.mocap.errors import InputError
+
+    run = tmp_path / "run"
+    train(small_config(library, iterations=1, envs=4), run)
+    with pytest.raises(InputError, match="--resume"):
+        train(small_config(library, iterations=1, envs=4), run)
+    for path in (run / "checkpoints").iterdir():
+        path.unlink()
+    with pytest.raises(InputError, match="no checkpoint"):
+        train(None, run, resume=True)
+    with pytest.raises(InputError, match="not a tracker run"):
+        train(None, tmp_path, resume=True)
+
+
+def test_cli_refuses_unknown_release_or_clip_in_one_line(library: Path, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    assert main(["train", "tracker", str(library), "--version", "v9.9.9", "-o", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and "v9.9.9" in err and len(err.splitlines()) == 1
+    assert (
+        main(
+            [
+                "train",
+                "tracker",
+                str(library),
+                "--version",
+                "v1.0.0",
+                "--clips",
+                "nope",
+                "-o",
+                str(tmp_path / "r"),
+            ]
+        )
+        == 2
+    )
+    err = capsys.readouterr().err.strip()
+    assert "nope" in err and "raise" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "r").exists()
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "robostriker.cli.main", *args]
+
+
+def test_resume_after_kill_9_repeats_the_next_iteration_exactly(library: Path, tmp_path: Path) -> None:
+    common = ["--envs", "8", "--iterations", "6", "--save-every", "2", "--seed", "5", "--threads", "1"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    subprocess.run(
+        _cli("train", "tracker", str(library), "--version", "v1.0.0", "-o", str(whole), *common),
+        check=True,
+        env=env,
+        capture_output=True,
+    )
+    proc = subprocess.Popen(
+        _cli("train", "tracker", str(library), "--version", "v1.0.0", "-o", str(killed), *common),
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 120
+    while not any(it >= 2 for it, _ in checkpoints(killed)):
+        assert proc.poll() is None and time.monotonic() < deadline, (
+            "the run ended before its first checkpoint"
+        )
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    saved = checkpoints(killed)[-1][0]
+    assert saved < 6, "the run finished before it could be killed"
+    subprocess.run(
+        _cli("train", "tracker", "--resume", str(killed), "--threads", "1"),
+        check=True,
+        env=env,
+        capture_output=True,
+    )
+    a = {r["iteration"]: r for r in read_metrics(whole)}
+    b = {r["iteration"]: r for r in read_metrics(killed)}
+    assert sorted(b, key=int) == [str(i) for i in range(1, 7)]
+    nxt = str(saved + 1)
+    assert b[nxt]["policy_hash"] == a[nxt]["policy_hash"]
+    assert b[nxt]["mean_reward"] == a[nxt]["mean_reward"]
+    assert b["6"]["policy_hash"] == a["6"]["policy_hash"]
+
+
+def test_onnx_export_matches_the_torch_policy(library: Path, tmp_path: Path) -> None:
+    import onnxruntime as ort
+
+    from robostriker.skills.export_policy import load_cpu_policy, read_metadata
+
+    run = tmp_path / "run"
+    train(small_config(library, iterations=2, envs=4), run)
+    assert main(["export", "policy", str(run), "-o", str(tmp_path / "policy.onnx")]) == 0
+    module, _, obs_dim = load_cpu_policy(run)
+    x = torch.from_numpy(np.random.default_rng(0).normal(size=(7, obs_dim)).astype(np.float32))
+    with torch.inference_mode():
+        expected = module(x).numpy()
+    session = ort.InferenceSession(str(tmp_path / "policy.onnx"), providers=["CPUExecutionProvider"])
+    got = session.run(["actions"], {"obs": x.numpy()})[0]
+    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
+    meta = read_metadata(tmp_path / "policy.onnx")
+    assert meta["backend"] == "cpu" and len(meta["joint_names"]) == 29
+    assert meta["library_release"]["version"] == "v1.0.0"
+    assert sum(n for _, n in meta["observation_layout"]) == obs_dim
+
+
+def test_eval_reports_success_and_errors_per_clip(library: Path, tmp_path: Path) -> None:
+    from robostriker.skills.evaluate import evaluate
+
+    run = tmp_path / "run"
+    train(small_config(library, iterations=1, envs=4), run)
+    result = evaluate(run, episodes=6)
+    assert [c.name for c in result.clips] == ["raise"] and result.overall.episodes == 6
+    row = result.clips[0]
+    assert 0.0 <= row.success_rate <= 1.0 and 0.0 < row.mean_episode_s <= 1.0
+    assert 0.0 < row.body_pos_error_w < 1.0 and 0.0 < row.joint_error < 1.0
