@@ -7,6 +7,8 @@ A run folder holds:
 - ``metrics.csv``: one row per iteration (reward, episode length, success, losses, throughput, and a hash of
   the policy weights, which is how resumption is checked);
 - ``tb/``: TensorBoard event files with the same figures;
+- ``learning_curve.png``: reward, episode length and success over environment steps, redrawn at every
+  checkpoint;
 - ``checkpoints/model_<iteration>.pt``: the policy, critic and optimiser, and everything that decides the
   rest of the run: the environments' physics state, episode counters, samplers, and the numpy and torch
   random states. A run killed at any moment and resumed from its newest checkpoint therefore repeats the
@@ -41,6 +43,7 @@ from robostriker.mocap.atomic import atomic_path, atomic_write
 from robostriker.mocap.errors import InputError
 from robostriker.retarget.library import open_library
 from robostriker.skills import configio
+from robostriker.skills.curves import plot_learning_curve
 from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
 from robostriker.skills.observations import ObservationLayout
 from robostriker.skills.observations import layout as obs_layout
@@ -337,6 +340,7 @@ def train(
             if it % cfg.save_every == 0 or it == cfg.iterations:
                 writer.flush()
                 last = _save_checkpoint(run, it, env, alg, cfg)
+                plot_learning_curve(run, control_dt=cfg.env.control_dt)
     finally:
         writer.close()
         env.close()

@@ -200,6 +200,7 @@ def test_eval_reports_success_and_errors_per_clip(library: Path, tmp_path: Path)
     train(small_config(library, iterations=1, envs=4), run)
     result = evaluate(run, episodes=6)
     assert [c.name for c in result.clips] == ["raise"] and result.overall.episodes == 6
+    assert (run / "learning_curve.png").stat().st_size > 10_000
     row = result.clips[0]
     assert 0.0 <= row.success_rate <= 1.0 and 0.0 < row.mean_episode_s <= 1.0
     assert 0.0 < row.body_pos_error_w < 1.0 and 0.0 < row.joint_error < 1.0

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # `make demo`: run the toolkit's main job on the sample clip that the repository ships.
 #   inspect the sample -> retarget it (with its mirror) -> a versioned library v0.1.0 -> validate it ->
-#   export it for mjlab and Foxglove (MCAP) -> the G1 model files.
+#   export it for mjlab and Foxglove (MCAP) -> the G1 model files -> a few tracker training iterations.
 set -euo pipefail
 out=${1:-out/demo}
 rs=".venv/bin/robostriker"
@@ -36,4 +36,15 @@ $rs robot export g1 --format urdf -o "$out/robot"
 
 step "robostriker library report $lib --version v0.1.0"
 site=$($rs library report "$lib" --version v0.1.0 -o "$out/site")
+
+# Stage I: a few PPO iterations only, to show the loop end to end (a real tracker trains for hours:
+# see "Stage I" in README.md for the benchmark run and its figures).
+step "robostriker train tracker $lib --version v0.1.0 (3 iterations, 16 environments)"
+$rs train tracker "$lib" --version v0.1.0 -o "$out/tracker" --envs 16 --iterations 3 --save-every 3
+step "robostriker eval tracker $out/tracker"
+$rs eval tracker "$out/tracker" --episodes 8
+step "robostriker export policy $out/tracker -o $out/tracker/policy.onnx"
+$rs export policy "$out/tracker" -o "$out/tracker/policy.onnx"
+
 printf '\ndemo outputs are in %s/\nopen the library report: %s\n' "$out" "$site"
+printf 'tracker learning curve: %s/tracker/learning_curve.png (figures of a real run: README.md, "Stage I")\n' "$out"
