@@ -35,7 +35,7 @@ from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
 from robostriker.skills.randomization import DomainRandomizationConfig
 from robostriker.skills.reference import ReferenceMotion
 from robostriker.skills.sampling import AdaptiveSamplingConfig
-from robostriker.skills.train import build_policy, checkpoints, read_config, run_backend
+from robostriker.skills.train import build_policy, read_config, resolve_checkpoint, run_backend
 
 logger = logging.getLogger(__name__)
 
@@ -104,12 +104,8 @@ class _Plan:
 def _cpu_plan(run: Path, checkpoint: str | os.PathLike[str] | None) -> _Plan:
     """A run of this toolkit's own trainer (:mod:`robostriker.skills.train`)."""
     cfg = read_config(run)
-    if checkpoint is None:
-        found = checkpoints(run)
-        if not found:
-            raise InputError("the run has no checkpoint yet", path=run)
-        checkpoint = found[-1][1]
-    actor, _ = build_policy(cfg, Path(checkpoint))
+    checkpoint = resolve_checkpoint(run, checkpoint)
+    actor, _ = build_policy(cfg, checkpoint)
     return _Plan(
         library=cfg.library,
         version=cfg.version,

@@ -119,15 +119,11 @@ def load_cpu_policy(
 ) -> tuple[torch.nn.Module, dict[str, Any], int]:
     """The deterministic actor of a CPU-backend run, its export metadata and its input size."""
     from robostriker.retarget import g1_constants as c
-    from robostriker.skills.train import build_policy, checkpoints, read_config
+    from robostriker.skills.train import build_policy, read_config, resolve_checkpoint
 
     cfg = read_config(run)
-    if checkpoint is None:
-        found = checkpoints(run)
-        if not found:
-            raise InputError("the run has no checkpoint yet", path=run)
-        checkpoint = found[-1][1]
-    actor, layout = build_policy(cfg, Path(checkpoint))
+    checkpoint = resolve_checkpoint(run, checkpoint)
+    actor, layout = build_policy(cfg, checkpoint)
     config = json.loads((run / "config.json").read_text())
     metadata = {
         "backend": "cpu",

@@ -157,6 +157,18 @@ def checkpoints(run_dir: str | os.PathLike[str]) -> list[tuple[int, Path]]:
     return sorted(found)
 
 
+def resolve_checkpoint(
+    run_dir: str | os.PathLike[str], checkpoint: str | os.PathLike[str] | None = None
+) -> Path:
+    """``checkpoint`` if given, else the newest checkpoint of the run folder."""
+    if checkpoint is not None:
+        return Path(checkpoint)
+    found = checkpoints(run_dir)
+    if not found:
+        raise InputError("the run has no checkpoint yet", path=Path(run_dir))
+    return found[-1][1]
+
+
 def read_config(run_dir: str | os.PathLike[str]) -> TrainConfig:
     """The :class:`TrainConfig` saved in a run folder."""
     import json

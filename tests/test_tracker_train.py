@@ -204,3 +204,17 @@ def test_eval_reports_success_and_errors_per_clip(library: Path, tmp_path: Path)
     row = result.clips[0]
     assert 0.0 <= row.success_rate <= 1.0 and 0.0 < row.mean_episode_s <= 1.0
     assert 0.0 < row.body_pos_error_w < 1.0 and 0.0 < row.joint_error < 1.0
+
+
+def test_eval_renders_the_policy_next_to_its_reference(library: Path, tmp_path: Path) -> None:
+    from robostriker.retarget.render import RenderUnavailable
+    from robostriker.skills.evaluate import evaluate
+
+    run = tmp_path / "run"
+    train(small_config(library, iterations=1, envs=4), run)
+    try:
+        result = evaluate(run, episodes=2, render_dir=tmp_path / "videos")
+    except RenderUnavailable as exc:
+        pytest.skip(f"no OpenGL backend for offscreen rendering: {exc}")
+    assert result.videos == (str(tmp_path / "videos" / "raise.mp4"),)
+    assert Path(result.videos[0]).stat().st_size > 1000

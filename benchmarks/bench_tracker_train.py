@@ -1,0 +1,88 @@
+"""The real tracking benchmark: train the Stage I tracker on one dev clip on 2 CPU cores, then evaluate it.
+
+Steps, each a plain ``robostriker`` command (printed before it runs, so the run can be repeated by hand):
+
+1. retarget the clip from ``../shared/mocap`` (default: Bandai's ``punch_normal_001``, 7.4 s) at 50 Hz;
+2. put it in a library and release it as ``v1.0.0``;
+3. ``train tracker`` for a wall-clock budget (``timeout``; the newest checkpoint is what counts, and the
+   run can be continued with ``--resume``), pinned to two cores with ``taskset``;
+4. ``eval tracker`` from random start times (deterministic policy, no randomisation) and
+   ``export policy``.
+
+The figures to read: the success rate (goal >= 90%), the mean global body position error (goal < 5 cm),
+and ``RUN/learning_curve.png``.
+
+Usage::
+
+    python benchmarks/bench_tracker_train.py [--clip PATH] [--out DIR] [--minutes 105] [--envs 128]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_CLIP = REPO.parent / "shared" / "mocap" / "bandai" / "punch_normal_001.bvh"
+
+
+def run(cmd: list[str], *, check: bool = True) -> int:
+    print("$", shlex.join(cmd), flush=True)
+    return subprocess.run(cmd, check=check).returncode
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--clip", type=Path, default=DEFAULT_CLIP)
+    parser.add_argument("--out", type=Path, default=Path("out/bench_tracker"))
+    parser.add_argument("--minutes", type=float, default=105.0)
+    parser.add_argument("--envs", type=int, default=128)
+    parser.add_argument("--episodes", type=int, default=256)
+    args = parser.parse_args()
+    if not args.clip.is_file():
+        print(f"skipped: {args.clip} is absent (the dev clips live in ../shared/mocap)")
+        return 0
+    rs = [sys.executable, "-m", "robostriker.cli.main"]
+    out, lib, run_dir = args.out, args.out / "lib", args.out / "run"
+    stem = args.clip.stem
+    run([*rs, "retarget", str(args.clip), "-o", str(out / "retarget"), "--fps", "50"])
+    run([*rs, "library", "init", str(lib)])
+    run(
+        [*rs, "library", "add", str(lib), str(out / "retarget" / f"{stem}.npz"), "--tag", "strike"],
+        check=False,
+    )
+    run([*rs, "library", "release", str(lib), "v1.0.0", "-m", "tracker benchmark clip"], check=False)
+    train = [
+        *rs,
+        "train",
+        "tracker",
+        str(lib),
+        "--version",
+        "v1.0.0",
+        "-o",
+        str(run_dir),
+        "--envs",
+        str(args.envs),
+        "--iterations",
+        "100000",
+        "--save-every",
+        "25",
+        "--seed",
+        "0",
+        "--no-randomize",
+    ]
+    if (run_dir / "config.json").exists():
+        train = [*rs, "train", "tracker", "--resume", str(run_dir), "--iterations", "100000"]
+    # timeout ends the run at the budget; exit status 124 is that, not a failure.
+    run(["timeout", f"{args.minutes * 60:.0f}", "taskset", "-c", "0,1", *train], check=False)
+    run([*rs, "eval", "tracker", str(run_dir), "--episodes", str(args.episodes)])
+    run([*rs, "export", "policy", str(run_dir), "-o", str(run_dir / "policy.onnx")])
+    print(f"learning curve: {run_dir / 'learning_curve.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
