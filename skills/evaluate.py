@@ -186,7 +186,7 @@ def evaluate(
     videos = []
     totals: dict[str, list[float]] = {"success": [], "w": [], "rel": [], "joint": [], "len": [], "steps": []}
     for c_idx, name in enumerate(reference.names):
-        single = _single_clip(reference, c_idx)
+        single = reference.single(c_idx)
         env = TrackingEnv(single, env_cfg)
         try:
             figures, trace = run_episodes(env, plan.policy(env))
@@ -226,29 +226,6 @@ def evaluate(
         overall=overall,
         videos=tuple(videos),
     )
-
-
-def _single_clip(reference: ReferenceMotion, index: int) -> ReferenceMotion:
-    """A view of one clip of a reference as a reference of its own."""
-    single = object.__new__(ReferenceMotion)
-    start, length = int(reference.offsets[index]), int(reference.lengths[index])
-    rows = slice(start, start + length)
-    single.names = (reference.names[index],)
-    single.body_names = reference.body_names
-    single.fps = reference.fps
-    single.lengths = np.array([length], dtype=np.int64)
-    single.offsets = np.array([0], dtype=np.int64)
-    single.frames = type(reference.frames)(
-        **{f.name: getattr(reference.frames, f.name)[rows] for f in dataclasses.fields(reference.frames)}
-    )
-    # Every other per-frame array (the contacts, and whatever the reference precomputes per frame, such
-    # as its root-relative body poses) is cut the same way, so that the view stays complete when
-    # ReferenceMotion gains such a cache.
-    total = int(reference.lengths.sum())
-    for key, value in vars(reference).items():
-        if key not in vars(single) and isinstance(value, np.ndarray) and value.shape[:1] == (total,):
-            setattr(single, key, value[rows])
-    return single
 
 
 def run_episodes(

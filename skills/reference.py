@@ -177,6 +177,24 @@ class ReferenceMotion:
         rows = self.rows(clip, frame)[:, 0]
         return self.body_pos_b[rows], self.body_quat_b[rows]
 
+    def single(self, index: int) -> ReferenceMotion:
+        """Clip ``index`` as a reference of its own (views of this one's arrays, nothing recomputed)."""
+        if not 0 <= index < self.num_clips:
+            raise ValueError(f"index: expected a clip index in [0, {self.num_clips}), got {index}")
+        start, length = int(self.offsets[index]), int(self.lengths[index])
+        rows = slice(start, start + length)
+        out = object.__new__(ReferenceMotion)
+        out.names = (self.names[index],)
+        out.body_names = self.body_names
+        out.fps = self.fps
+        out.lengths = np.array([length], dtype=np.int64)
+        out.offsets = np.array([0], dtype=np.int64)
+        out.frames = RobotState(**{f: getattr(self.frames, f)[rows] for f in _FIELDS})
+        out.contacts = self.contacts[rows]
+        out.body_pos_b = self.body_pos_b[rows]
+        out.body_quat_b = self.body_quat_b[rows]
+        return out
+
     @property
     def num_clips(self) -> int:
         return len(self.names)

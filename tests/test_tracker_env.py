@@ -173,3 +173,18 @@ def test_randomisation_changes_each_model_within_its_ranges() -> None:
         assert all(0.3 <= m.geom_friction[1:, 0].max() <= 1.6 for m in sim.models)
     finally:
         sim.close()
+
+
+def test_a_single_clip_view_matches_its_rows_of_the_whole(reference: ReferenceMotion) -> None:
+    one = reference.single(1)
+    assert one.names == ("short",) and one.lengths.tolist() == [reference.lengths[1]]
+    frames = np.arange(one.lengths[0])
+    a = one.state(np.zeros_like(frames), frames)
+    b = reference.state(np.ones_like(frames), frames)
+    np.testing.assert_array_equal(a.body_pos_w, b.body_pos_w)
+    np.testing.assert_array_equal(
+        one.relative(np.zeros(2, np.int64), np.array([0, 3]))[0],
+        reference.relative(np.ones(2, np.int64), np.array([0, 3]))[0],
+    )
+    with pytest.raises(ValueError, match="index"):
+        reference.single(2)
