@@ -598,7 +598,8 @@ def launch_from_cli(cmd: TrainTracker) -> int:
         raise InputError(
             "--no-randomize: not supported by --backend mjlab (its task's randomisation is fixed)"
         )
-    if cmd.init_noise_std != 0.5:
+    # Any value other than the command's own default was asked for explicitly, and cannot be honoured.
+    if cmd.init_noise_std != type(cmd).__dataclass_fields__["init_noise_std"].default:
         raise InputError(
             "--init-noise-std: not supported by --backend mjlab (its task starts from a std of 1.0)"
         )
