@@ -21,9 +21,9 @@ from robostriker.mocap import rotations as rot
 from robostriker.mocap.errors import InputError
 from robostriker.retarget import g1_model
 from robostriker.retarget.clip import RobotClip, load_clip
-from robostriker.retarget.kinematics import body_states
+from robostriker.retarget.kinematics import clip_from_qpos, robot_body_names
 from robostriker.retarget.library import open_library
-from robostriker.retarget.post import finite_difference, resample_grid, resample_qpos
+from robostriker.retarget.post import resample_grid, resample_qpos
 
 logger = logging.getLogger(__name__)
 
@@ -272,28 +272,20 @@ class ReferenceMotion:
 def _resample(clip: RobotClip, *, fps: float, model: mujoco.MjModel) -> RobotClip:
     """The clip on the time grid ``k / fps``: configurations interpolated, then body states and
     velocities recomputed by forward kinematics so that they stay consistent with the new rate."""
-    qpos = resample_qpos(clip.qpos, fps_in=clip.fps, fps_out=fps)
-    states = body_states(model, qpos, fps=fps)
-    if states.names != clip.body_names:
+    names = robot_body_names(model)
+    if names != clip.body_names:
         raise InputError(
-            f"clip bodies do not match the G1 model's ({len(clip.body_names)} vs {len(states.names)}); "
+            f"clip bodies do not match the G1 model's ({len(clip.body_names)} vs {len(names)}); "
             "the clip was made for another robot model"
         )
+    qpos = resample_qpos(clip.qpos, fps_in=clip.fps, fps_out=fps)
     # Stance flags are not interpolated: the nearest source frame decides.
     i0, w = resample_grid(clip.num_frames, fps_in=clip.fps, fps_out=fps)
     nearest = np.minimum(i0 + (w >= 0.5), clip.num_frames - 1) if clip.num_frames > 1 else np.zeros(1, int)
-    return RobotClip(
+    return clip_from_qpos(
+        model,
+        qpos,
         fps=fps,
-        joint_names=clip.joint_names,
-        body_names=clip.body_names,
-        root_pos=qpos[:, :3],
-        root_quat=qpos[:, 3:7],
-        joint_pos=qpos[:, 7:],
-        joint_vel=finite_difference(qpos[:, 7:], fps=fps),
-        body_pos_w=states.pos_w,
-        body_quat_w=states.quat_w,
-        body_lin_vel_w=states.lin_vel_w,
-        body_ang_vel_w=states.ang_vel_w,
         contacts=clip.contacts[nearest],
         provenance=clip.provenance,
         source_fps=clip.source_fps,
