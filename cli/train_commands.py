@@ -7,9 +7,12 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import tyro
+
+if TYPE_CHECKING:
+    from robostriker.skills.tracking import TrackingRewardConfig
 
 
 @dataclass(frozen=True)
@@ -43,6 +46,8 @@ class TrainTracker:
     """Initial action standard deviation of the policy."""
     randomize: bool = True
     """Domain randomisation (friction, masses, gains, pushes)."""
+    reward_sigma: tuple[str, ...] = ()
+    """Replace tracking terms' sigma, as TERM=SIGMA (e.g. root_pos=0.1); the defaults are the paper's."""
     resume: Path | None = None
     """Continue the run in this folder from its newest checkpoint."""
     backend: Literal["cpu", "mjlab"] = "cpu"
@@ -83,12 +88,33 @@ class TrainTracker:
                 seed=self.seed,
                 threads=self.threads,
                 randomization=DomainRandomizationConfig(enabled=self.randomize),
+                reward=_reward_config(self.reward_sigma),
             ),
             ppo=PPOConfig(init_noise_std=self.init_noise_std),
         )
         last = train(cfg, self.out, on_iteration=_progress())
         sys.stdout.write(f"{last}\n")
         return 0
+
+
+def _reward_config(pairs: tuple[str, ...]) -> TrackingRewardConfig:
+    """The paper's reward with the ``TERM=SIGMA`` overrides of ``--reward-sigma`` applied."""
+    from robostriker.mocap.errors import InputError
+    from robostriker.skills.tracking import TrackingRewardConfig
+
+    sigmas: dict[str, float] = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        try:
+            sigmas[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise InputError(f"--reward-sigma: expected TERM=SIGMA such as root_pos=0.1, got {pair!r}")
+    try:
+        return TrackingRewardConfig().with_sigmas(sigmas)
+    except ValueError as err:
+        raise InputError(f"--reward-sigma: {err}") from None
 
 
 def _progress() -> Callable[[dict[str, object]], None]:

@@ -409,6 +409,7 @@ def render_clip(
     fps: float | None = None,
     show_human: bool = True,
     human_offset: float = 1.0,
+    human_legend: tuple[str, str] = ("source", "skeleton: blue left, red right"),
     camera: TrackingCamera = TrackingCamera(),
     overlay: bool = True,
     crf: int = 20,
@@ -424,6 +425,8 @@ def render_clip(
         show_human: draw the source skeleton where the clip has one.
         human_offset: how far the skeleton stands to the left of the robot's first heading [m]; 0 overlays
             it on the robot, translucent.
+        human_legend: the key's row for the skeleton (label, description); an evaluation video, whose
+            skeleton is the reference the policy tracks, says so here.
         camera: the tracking camera.
         overlay: print the time and frame in the top-left corner (on images of at least 320 x 240 px) and
             a key to the colours in the bottom-left one (at least 480 x 360 px).
@@ -491,7 +494,7 @@ def render_clip(
     if overlay and width >= 480 and height >= 360:
         rows = [("soles", "green: stance, grey: swing")]
         if human is not None:
-            rows.insert(0, ("source", "skeleton: blue left, red right"))
+            rows.insert(0, human_legend)
         text[mujoco.mjtGridPos.mjGRID_BOTTOMLEFT] = (
             "\n".join(r[0] for r in rows),
             "\n".join(r[1] for r in rows),

@@ -309,4 +309,6 @@ def _render(trace: dict[str, Any], reference: ReferenceMotion, out: Path) -> Pat
         human_names=tuple(reference.body_names),
         human_pos_w=ref_pos,
     )
-    return render_clip(clip, out, human_offset=0.0)
+    return render_clip(
+        clip, out, human_offset=0.0, human_legend=("reference", "body origins: blue left, red right")
+    )

@@ -46,7 +46,7 @@ from robostriker.mocap.errors import InputError
 from robostriker.retarget import g1_constants as c
 from robostriker.retarget import g1_model
 from robostriker.skills.env import TrackingEnv
-from robostriker.skills.mjlab_launch import ACTOR_OBSERVATIONS, CONTROL_DT
+from robostriker.skills.mjlab_command import ACTOR_OBSERVATIONS, CONTROL_DT
 from robostriker.skills.reference import RobotState
 from robostriker.skills.tracking import ActionConfig
 

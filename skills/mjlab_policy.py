@@ -32,15 +32,8 @@ from typing import Any
 import torch
 
 from robostriker.mocap.errors import InputError
-from robostriker.skills.mjlab_launch import (
-    ACTOR_OBSERVATIONS,
-    CONTROL_DT,
-    EXPERIMENT,
-    LOG_DIR,
-    MJLAB_VERSION,
-    checkpoints,
-    read_run_config,
-)
+from robostriker.skills.mjlab_command import ACTOR_OBSERVATIONS, CONTROL_DT, EXPERIMENT, MJLAB_VERSION
+from robostriker.skills.mjlab_launch import LOG_DIR, checkpoints, read_run_config
 
 logger = logging.getLogger(__name__)
 

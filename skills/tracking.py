@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -114,6 +115,25 @@ class TrackingRewardConfig:
     def max_tracking_reward(self) -> float:
         """The tracking reward of a perfectly tracked step: the sum of the weights."""
         return sum(t.weight for t in self.terms.values())
+
+    def with_sigmas(self, sigmas: dict[str, float]) -> TrackingRewardConfig:
+        """A copy with some tracking terms' sigma replaced (their weights kept).
+
+        Args:
+            sigmas: Term name (see :attr:`terms`) to its new sigma.
+
+        Raises:
+            ValueError: An unknown term name, or a sigma that is not positive.
+        """
+        unknown = sorted(set(sigmas) - set(self.terms))
+        if unknown:
+            raise ValueError(
+                f"sigmas: unknown tracking term {', '.join(unknown)}; expected one of {', '.join(self.terms)}"
+            )
+        changes: dict[str, Any] = {
+            name: TrackingTerm(self.terms[name].weight, float(s)) for name, s in sigmas.items()
+        }
+        return replace(self, **changes)
 
 
 def root_relative_bodies(state: RobotState) -> tuple[FloatArray, FloatArray]:

@@ -28,6 +28,7 @@ from robostriker.retarget.clip import RobotClip, save_clip
 from robostriker.retarget.fmt_mjlab import read_mjlab
 from robostriker.retarget.kinematics import clip_from_qpos
 from robostriker.retarget.library import init_library, open_library
+from robostriker.skills import mjlab_command as mc
 from robostriker.skills import mjlab_launch as ml
 from robostriker.skills import mjlab_policy as mp
 from robostriker.skills.export_policy import export_onnx, read_metadata
@@ -69,10 +70,10 @@ def library(tmp_path: Path, base_clip: RobotClip) -> Path:
     return lib.root
 
 
-def launch(tmp_path: Path, **changes: object) -> ml.MjlabLaunch:
+def launch(tmp_path: Path, **changes: object) -> mc.MjlabLaunch:
     fields: dict[str, Any] = {
         "python": "/opt/mj/bin/python",
-        "task": ml.TASK,
+        "task": mc.TASK,
         "motion_file": tmp_path / "run" / "motions" / "jab.npz",
         "log_root": tmp_path / "run" / "logs",
         "run_name": "jab",
@@ -81,7 +82,7 @@ def launch(tmp_path: Path, **changes: object) -> ml.MjlabLaunch:
         "seed": 7,
         "save_every": 250,
     }
-    return ml.MjlabLaunch(**{**fields, **changes})
+    return mc.MjlabLaunch(**{**fields, **changes})
 
 
 def flags(command: list[str]) -> dict[str, str]:
@@ -91,7 +92,7 @@ def flags(command: list[str]) -> dict[str, str]:
 
 
 def test_the_command_names_the_task_the_motion_and_the_run_folder(tmp_path: Path) -> None:
-    command = ml.mjlab_command(launch(tmp_path))
+    command = mc.mjlab_command(launch(tmp_path))
     assert command[:4] == [
         "/opt/mj/bin/python",
         "-m",
@@ -112,10 +113,10 @@ def test_the_command_names_the_task_the_motion_and_the_run_folder(tmp_path: Path
     assert len(command) == 4 + 2 * 9  # no GPU, resume or extra flag unless asked for
 
     ckpt = tmp_path / "run" / "logs" / "g1_tracking" / "2026-01-02_03-04-05_jab.v2" / "model_1499.pt"
-    options = ml.MjlabOptions(
-        task=ml.TASK_NO_STATE_ESTIMATION, gpus="0, 2", extra_args=("--agent.logger", "wandb")
+    options = mc.MjlabOptions(
+        task=mc.TASK_NO_STATE_ESTIMATION, gpus="0, 2", extra_args=("--agent.logger", "wandb")
     )
-    command = ml.mjlab_command(launch(tmp_path, task=options.task, resume_from=ckpt, options=options))
+    command = mc.mjlab_command(launch(tmp_path, task=options.task, resume_from=ckpt, options=options))
     got = flags(command)
     assert command[3] == "Mjlab-Tracking-Flat-Unitree-G1-No-State-Estimation"
     assert got["--gpu-ids"] == "[0, 2]" and got["--agent.resume"] == "True"
@@ -126,53 +127,53 @@ def test_the_command_names_the_task_the_motion_and_the_run_folder(tmp_path: Path
     assert not re.match(got["--agent.load-run"], ckpt.parent.name + "x")
     assert command[-2:] == ["--agent.logger", "wandb"] and got["--agent.logger"] == "wandb"
 
-    assert ml.gpu_flag("all") == "all" and ml.gpu_flag("CPU") == "None" and ml.gpu_flag("3") == "[3]"
+    assert mc.gpu_flag("all") == "all" and mc.gpu_flag("CPU") == "None" and mc.gpu_flag("3") == "[3]"
     with pytest.raises(InputError, match="ROBOSTRIKER_MJLAB_GPUS: expected 'all', 'cpu' or GPU indices"):
-        ml.gpu_flag("0;1")
+        mc.gpu_flag("0;1")
 
 
 def test_options_come_from_the_environment_over_a_base() -> None:
-    assert ml.options_from_env({}) == ml.MjlabOptions()
+    assert mc.options_from_env({}) == mc.MjlabOptions()
     env = {
-        ml.TASK_ENV: ml.TASK_NO_STATE_ESTIMATION,
-        ml.GPUS_ENV: "all",
-        ml.ARGS_ENV: "--video True --x 'a b'",
+        mc.TASK_ENV: mc.TASK_NO_STATE_ESTIMATION,
+        mc.GPUS_ENV: "all",
+        mc.ARGS_ENV: "--video True --x 'a b'",
     }
-    assert ml.options_from_env(env) == ml.MjlabOptions(
-        task=ml.TASK_NO_STATE_ESTIMATION, gpus="all", extra_args=("--video", "True", "--x", "a b")
+    assert mc.options_from_env(env) == mc.MjlabOptions(
+        task=mc.TASK_NO_STATE_ESTIMATION, gpus="all", extra_args=("--video", "True", "--x", "a b")
     )
-    base = ml.MjlabOptions(task=ml.TASK_NO_STATE_ESTIMATION, gpus="0,1", extra_args=("--video", "True"))
-    assert ml.options_from_env({ml.GPUS_ENV: "all"}, base=base) == dataclasses.replace(base, gpus="all")
+    base = mc.MjlabOptions(task=mc.TASK_NO_STATE_ESTIMATION, gpus="0,1", extra_args=("--video", "True"))
+    assert mc.options_from_env({mc.GPUS_ENV: "all"}, base=base) == dataclasses.replace(base, gpus="all")
     with pytest.raises(InputError, match=r"ROBOSTRIKER_MJLAB_TASK: expected one of .*got 'Mjlab-Velocity'"):
-        ml.options_from_env({ml.TASK_ENV: "Mjlab-Velocity"})
+        mc.options_from_env({mc.TASK_ENV: "Mjlab-Velocity"})
     with pytest.raises(InputError, match="ROBOSTRIKER_MJLAB_ARGS: expected shell-quoted"):
-        ml.options_from_env({ml.ARGS_ENV: "--x 'open"})
+        mc.options_from_env({mc.ARGS_ENV: "--x 'open"})
 
 
 def test_without_an_mjlab_environment_the_error_is_one_line_that_says_make_mjlab_env(
     tmp_path: Path, library: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     with pytest.raises(RuntimeError) as info:
-        ml.find_mjlab_python(env={}, roots=[tmp_path])
+        mc.find_mjlab_python(env={}, roots=[tmp_path])
     message = str(info.value)
     assert "\n" not in message and "make mjlab-env" in message
     assert str(tmp_path / ".venv-mjlab" / "bin" / "python") in message
     with pytest.raises(
         RuntimeError, match=r"ROBOSTRIKER_MJLAB_PYTHON=/nowhere/python is not an .*make mjlab-env"
     ):
-        ml.find_mjlab_python(env={ml.PYTHON_ENV: "/nowhere/python"})
+        mc.find_mjlab_python(env={mc.PYTHON_ENV: "/nowhere/python"})
     # This test's own interpreter is a Python without mjlab.
     with pytest.raises(RuntimeError, match="has no mjlab installed; run `make mjlab-env`"):
-        ml.mjlab_version(sys.executable)
+        mc.mjlab_version(sys.executable)
 
     fake = tmp_path / "venv" / ".venv-mjlab" / "bin" / "python"
     fake.parent.mkdir(parents=True)
     fake.write_text("#!/bin/sh\n")
     fake.chmod(0o755)
-    assert ml.find_mjlab_python(env={}, roots=[tmp_path, tmp_path / "venv"]) == fake
+    assert mc.find_mjlab_python(env={}, roots=[tmp_path, tmp_path / "venv"]) == fake
 
     # Through the command line: exit status 2, one `error:` line, and nothing written.
-    monkeypatch.setenv(ml.PYTHON_ENV, str(tmp_path / "missing" / "python"))
+    monkeypatch.setenv(mc.PYTHON_ENV, str(tmp_path / "missing" / "python"))
     run = tmp_path / "run"
     argv = ["train", "tracker", str(library), "--version", VERSION, "--clips", "jab", "-o", str(run)]
     assert cli_main([*argv, "--backend", "mjlab"]) == 2
@@ -273,8 +274,8 @@ def test_a_run_launches_mjlab_and_resumes_from_its_newest_checkpoint(
     fake = tmp_path / "mjlab-python"
     fake.write_text(FAKE_MJLAB.format(python=sys.executable))
     fake.chmod(0o755)
-    monkeypatch.setenv(ml.PYTHON_ENV, str(fake))
-    monkeypatch.setenv(ml.GPUS_ENV, "0,1")
+    monkeypatch.setenv(mc.PYTHON_ENV, str(fake))
+    monkeypatch.setenv(mc.GPUS_ENV, "0,1")
     run = tmp_path / "run"
     cmd = TrainTracker(
         library=library,
@@ -291,7 +292,7 @@ def test_a_run_launches_mjlab_and_resumes_from_its_newest_checkpoint(
     assert capsys.readouterr().out == f"{first / 'model_9.pt'}\n"
     seen = json.loads((first / "argv.json").read_text())
     got = flags(["python", *seen["args"]])
-    assert seen["cwd"] == str(run.resolve()) and seen["args"][:3] == ["-m", "mjlab.scripts.train", ml.TASK]
+    assert seen["cwd"] == str(run.resolve()) and seen["args"][:3] == ["-m", "mjlab.scripts.train", mc.TASK]
     assert got["--env.commands.motion.motion-file"] == str(run.resolve() / "motions" / "jab.npz")
     assert (got["--env.scene.num-envs"], got["--agent.max-iterations"], got["--gpu-ids"]) == (
         "64",
@@ -402,7 +403,7 @@ def test_the_onnx_export_of_an_rsl_rl_checkpoint_matches_the_actor(tmp_path: Pat
     import onnxruntime as ort
 
     newest, older = actor_state(160, seed=1), actor_state(160, seed=2)
-    run = make_run(tmp_path, ml.TASK, {"model_500.pt": older, "model_1499.pt": newest})
+    run = make_run(tmp_path, mc.TASK, {"model_500.pt": older, "model_1499.pt": newest})
     out = export_onnx(run, tmp_path / "policy.onnx")  # the CPU exporter hands mjlab runs over
 
     obs = np.random.default_rng(0).normal(size=(5, 160)).astype(np.float32)
@@ -418,7 +419,7 @@ def test_the_onnx_export_of_an_rsl_rl_checkpoint_matches_the_actor(tmp_path: Pat
 
     meta = read_metadata(out)
     assert meta["backend"] == "mjlab" and meta["robostriker_format"] == "tracker-policy-1"
-    assert meta["checkpoint"] == "model_1499.pt" and meta["mjlab_task"] == ml.TASK
+    assert meta["checkpoint"] == "model_1499.pt" and meta["mjlab_task"] == mc.TASK
     assert meta["joint_names"] == list(c.JOINT_NAMES) and meta["control_dt"] == pytest.approx(0.02)
     assert meta["default_joint_pos"][c.JOINT_NAMES.index("left_knee_joint")] == pytest.approx(0.669)
     assert meta["stiffness"] == pytest.approx([c.STIFFNESS[j] for j in c.JOINT_NAMES])
@@ -477,13 +478,13 @@ def test_the_actor_keys_are_rsl_rls_own(tmp_path: Path) -> None:
         expected = model(TensorDict({"actor": x}, batch_size=[3]))
         torch.testing.assert_close(module(x), expected, rtol=1e-5, atol=1e-5)
 
-    run = make_run(tmp_path, ml.TASK_NO_STATE_ESTIMATION, {"model_10.pt": state})
+    run = make_run(tmp_path, mc.TASK_NO_STATE_ESTIMATION, {"model_10.pt": state})
     assert read_metadata(mp.export_mjlab_onnx(run, tmp_path / "p.onnx"))["observation_layout"][1] == [
         "motion_anchor_ori_b",
         6,
     ]
     config = json.loads((run / "config.json").read_text())
-    (run / "config.json").write_text(json.dumps({**config, "mjlab": {"task": ml.TASK}}))
+    (run / "config.json").write_text(json.dumps({**config, "mjlab": {"task": mc.TASK}}))
     with pytest.raises(
         InputError, match="the actor takes 154 inputs, but task Mjlab-Tracking-Flat-Unitree-G1 observes 160"
     ):
@@ -511,7 +512,7 @@ def test_eval_tracker_runs_an_mjlab_policy_in_our_environment(
     from robostriker.skills.evaluate import evaluate
 
     run = make_run(
-        tmp_path, ml.TASK, {"model_4.pt": actor_state(160, seed=4), "model_9.pt": actor_state(160, seed=5)}
+        tmp_path, mc.TASK, {"model_4.pt": actor_state(160, seed=4), "model_9.pt": actor_state(160, seed=5)}
     )
     config = json.loads((run / "config.json").read_text())
     config["release"] = {"library": str(library), "version": VERSION, "clips": [{"name": "jab"}]}

@@ -18,7 +18,7 @@ from robostriker.retarget import g1_model
 from robostriker.retarget.kinematics import clip_from_qpos
 from robostriker.skills import mjlab_obs as mo
 from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
-from robostriker.skills.mjlab_launch import ACTOR_OBSERVATIONS, TASK, TASK_NO_STATE_ESTIMATION
+from robostriker.skills.mjlab_command import ACTOR_OBSERVATIONS, TASK, TASK_NO_STATE_ESTIMATION
 from robostriker.skills.randomization import DomainRandomizationConfig
 from robostriker.skills.reference import ReferenceMotion, RobotState
 from robostriker.skills.sampling import AdaptiveSamplingConfig

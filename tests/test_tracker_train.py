@@ -20,7 +20,7 @@ from robostriker.retarget.library import init_library
 from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
 from robostriker.skills.ppo_config import PPOConfig
 from robostriker.skills.randomization import DomainRandomizationConfig
-from robostriker.skills.train import TrainConfig, checkpoints, read_metrics, train
+from robostriker.skills.train import TrainConfig, checkpoints, read_config, read_metrics, train
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_tracker_env import punch_clip
@@ -125,6 +125,25 @@ def test_cli_refuses_unknown_release_or_clip_in_one_line(library: Path, tmp_path
     err = capsys.readouterr().err.strip()
     assert "nope" in err and "raise" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "r").exists()
+
+
+def test_cli_reward_sigma_reaches_the_saved_config_and_its_resume(
+    library: Path, tmp_path: Path, capsys
+) -> None:  # type: ignore[no-untyped-def]
+    run = tmp_path / "r"
+    base = ["train", "tracker", str(library), "--version", "v1.0.0", "--envs", "4", "--threads", "1"]
+    assert main([*base, "-o", str(run), "--reward-sigma", "root_pos:0.1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "TERM=SIGMA" in err and len(err.splitlines()) == 1
+    assert main([*base, "-o", str(run), "--reward-sigma", "root_pz=0.1"]) == 2
+    assert "root_pos, root_ori" in capsys.readouterr().err
+    assert not run.exists()
+    assert main([*base, "-o", str(run), "--iterations", "1", "--reward-sigma", "root_pos=0.1"]) == 0
+    cfg = read_config(run)
+    assert cfg.env.reward.root_pos.sigma == 0.1 and cfg.env.reward.body_pos.sigma == 0.3
+    assert main(["train", "tracker", "--resume", str(run), "--iterations", "2"]) == 0
+    assert read_config(run).env.reward.root_pos.sigma == 0.1
+    assert [it for it, _ in checkpoints(run)] == [1, 2]
 
 
 def _cli(*args: str) -> list[str]:

@@ -194,6 +194,23 @@ def test_each_term_falls_as_its_error_grows(reference: ReferenceMotion, name: st
             np.testing.assert_allclose(terms[other], cfg.terms[other].weight, atol=1e-12)
 
 
+def test_a_tighter_sigma_penalises_the_same_error_more(reference: ReferenceMotion) -> None:
+    paper = TrackingRewardConfig()
+    tight = paper.with_sigmas({"root_pos": 0.1})
+    assert tight.root_pos.weight == paper.root_pos.weight and tight.root_pos.sigma == 0.1
+    assert tight.body_pos == paper.body_pos
+    ref = batch(reference, [0, 1], [2, 5])
+    off = _perturbed(ref, "root_pos", 0.05)
+    loose_term = tracking_reward(off, ref, paper)[1]["root_pos"]
+    tight_term = tracking_reward(off, ref, tight)[1]["root_pos"]
+    np.testing.assert_allclose(tight_term, 0.5 * np.exp(-(0.05**2) / 0.1**2), rtol=1e-9)
+    assert np.all(tight_term < loose_term)
+    with pytest.raises(ValueError, match=r"root_pz.*expected one of root_pos, root_ori"):
+        paper.with_sigmas({"root_pz": 0.1})
+    with pytest.raises(ValueError, match="sigma: expected a positive"):
+        paper.with_sigmas({"root_pos": 0.0})
+
+
 def test_regularisation_is_zero_at_rest_and_grows_with_excursion() -> None:
     cfg = TrackingRewardConfig()
     a = np.zeros((2, 29))
