@@ -42,6 +42,7 @@ from robostriker.skills.tracking import (
     TerminationConfig,
     TrackingRewardConfig,
     body_indices,
+    error_metrics,
     pd_targets,
     regularisation_penalty,
     reward_from_errors,
@@ -206,11 +207,7 @@ class TrackingEnv(VecEnv):
         )
         reward = reward - penalty
         self.last_terms = {**terms, **{f"penalty_{k}": v for k, v in pterms.items()}}
-        self.last_errors = {
-            "body_pos_w": np.mean(np.linalg.norm(state.body_pos_w - ref.body_pos_w, axis=-1), axis=-1),
-            "body_pos_rel": np.mean(np.linalg.norm(errors["pos_b"] - errors["ref_pos_b"], axis=-1), axis=-1),
-            "joint": np.mean(np.abs(state.joint_pos - ref.joint_pos), axis=-1),
-        }
+        self.last_errors = error_metrics(state, ref, errors)
         failed = terminations(state, ref, cfg.termination, body_names=c.BODY_NAMES)["any"]
         timed_out = (self.step_count >= self.max_episode_length) | self.reference.at_end(
             self.clip, self.frame

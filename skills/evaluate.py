@@ -6,6 +6,7 @@ an early termination ends it first. An episode is a success when no early termin
 
 Errors are averaged over every control step of every episode, successful or not:
 
+- root position error: distance of the root (pelvis) from the reference's, in the world [m];
 - global body position error: mean over the 30 bodies of ``||p_b - p_b_ref||`` in the world [m];
 - root-relative body position error: the same with both poses expressed in their own root frame [m];
 - joint error: mean over the 29 joints of ``|q_j - q_j_ref|`` [rad].
@@ -52,6 +53,8 @@ class ClipEval:
         body_pos_error_rel: Mean root-relative body position error [m].
         joint_error: Mean absolute joint error [rad].
         mean_episode_s: Mean episode duration [s].
+        root_pos_error_w: Mean root position error in the world [m]; with ``body_pos_error_rel`` it tells
+            how much of the global error is the root's.
     """
 
     name: str
@@ -61,6 +64,7 @@ class ClipEval:
     body_pos_error_rel: float
     joint_error: float
     mean_episode_s: float
+    root_pos_error_w: float
 
 
 @dataclass(frozen=True)
@@ -184,7 +188,15 @@ def evaluate(
     )
     results = []
     videos = []
-    totals: dict[str, list[float]] = {"success": [], "w": [], "rel": [], "joint": [], "len": [], "steps": []}
+    totals: dict[str, list[float]] = {
+        "success": [],
+        "w": [],
+        "rel": [],
+        "joint": [],
+        "len": [],
+        "root": [],
+        "steps": [],
+    }
     for c_idx, name in enumerate(reference.names):
         single = reference.single(c_idx)
         env = TrackingEnv(single, env_cfg)
@@ -200,6 +212,7 @@ def evaluate(
             ("rel", figures["body_pos_error_rel"]),
             ("joint", figures["joint_error"]),
             ("len", figures["mean_episode_s"]),
+            ("root", figures["root_pos_error_w"]),
         ):
             totals[key].append(value)
         totals["steps"].append(trace["steps"])
@@ -218,6 +231,7 @@ def evaluate(
         body_pos_error_rel=float(np.dot(weights, totals["rel"])),
         joint_error=float(np.dot(weights, totals["joint"])),
         mean_episode_s=float(np.mean(totals["len"])),
+        root_pos_error_w=float(np.dot(weights, totals["root"])),
     )
     return EvalResult(
         run=str(run),
@@ -250,7 +264,7 @@ def run_episodes(
     length = np.zeros(n)
     returns = np.zeros(n)
     tracking_names = tuple(env.env_cfg.reward.terms)
-    sums = {"body_pos_w": 0.0, "body_pos_rel": 0.0, "joint": 0.0}
+    sums = {"root_pos_w": 0.0, "body_pos_w": 0.0, "body_pos_rel": 0.0, "joint": 0.0}
     count = 0
     qpos = [env.sim.state.qpos[0].copy()]
     frames = [int(env.frame[0])]
@@ -285,6 +299,7 @@ def run_episodes(
         "body_pos_error_rel": sums["body_pos_rel"] / max(count, 1),
         "joint_error": sums["joint"] / max(count, 1),
         "mean_episode_s": float(length.mean() * dt),
+        "root_pos_error_w": sums["root_pos_w"] / max(count, 1),
     }
     return figures | {"tracking_return": float(returns.mean())}, {
         "qpos": np.asarray(qpos),

@@ -183,6 +183,27 @@ def tracking_errors(
     return out
 
 
+def error_metrics(state: RobotState, ref: RobotState, errors: dict[str, FloatArray]) -> dict[str, FloatArray]:
+    """Tracking errors in metres and radians, for evaluation, each (N,).
+
+    Args:
+        state: The simulated robots.
+        ref: The reference at the same step.
+        errors: :func:`tracking_errors` of the same pair, computed ``with_relative``.
+
+    Returns:
+        ``root_pos_w``: distance of the root from the reference root [m]; ``body_pos_w``: mean over the
+        bodies of the distance from the reference body in the world [m]; ``body_pos_rel``: the same with
+        each pose in its own root frame [m]; ``joint``: mean absolute joint angle error [rad].
+    """
+    return {
+        "root_pos_w": np.linalg.norm(state.root_pos - ref.root_pos, axis=-1),
+        "body_pos_w": np.mean(np.linalg.norm(state.body_pos_w - ref.body_pos_w, axis=-1), axis=-1),
+        "body_pos_rel": np.mean(np.linalg.norm(errors["pos_b"] - errors["ref_pos_b"], axis=-1), axis=-1),
+        "joint": np.mean(np.abs(state.joint_pos - ref.joint_pos), axis=-1),
+    }
+
+
 def reward_from_errors(
     errors: dict[str, FloatArray], cfg: TrackingRewardConfig = TrackingRewardConfig()
 ) -> tuple[FloatArray, dict[str, FloatArray]]:

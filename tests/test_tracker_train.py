@@ -223,6 +223,8 @@ def test_eval_reports_success_and_errors_per_clip(library: Path, tmp_path: Path)
     row = result.clips[0]
     assert 0.0 <= row.success_rate <= 1.0 and 0.0 < row.mean_episode_s <= 1.0
     assert 0.0 < row.body_pos_error_w < 1.0 and 0.0 < row.joint_error < 1.0
+    assert 0.0 < row.root_pos_error_w < 1.0
+    assert result.overall.root_pos_error_w == pytest.approx(row.root_pos_error_w)
 
 
 def test_eval_renders_the_policy_next_to_its_reference(library: Path, tmp_path: Path) -> None:

@@ -19,12 +19,14 @@ from robostriker.skills.tracking import (
     ActionConfig,
     TerminationConfig,
     TrackingRewardConfig,
+    error_metrics,
     joint_limit_violation,
     pd_targets,
     regularisation_penalty,
     soft_joint_limits,
     terminations,
     time_out,
+    tracking_errors,
     tracking_reward,
 )
 
@@ -192,6 +194,23 @@ def test_each_term_falls_as_its_error_grows(reference: ReferenceMotion, name: st
         _, terms = tracking_reward(_perturbed(ref, name, 0.4), ref, cfg)
         for other in ("body_pos", "body_ori", "body_lin_vel", "body_ang_vel", "root_ori"):
             np.testing.assert_allclose(terms[other], cfg.terms[other].weight, atol=1e-12)
+
+
+def test_error_metrics_measure_a_shifted_root_and_a_moved_body_in_metres(reference: ReferenceMotion) -> None:
+    ref = batch(reference, [0, 1], [2, 5])
+    shifted = _perturbed(ref, "root_pos", 0.2)
+    m = error_metrics(shifted, ref, tracking_errors(shifted, ref, with_relative=True))
+    np.testing.assert_allclose(m["root_pos_w"], 0.2, rtol=1e-12)
+    np.testing.assert_allclose(m["body_pos_w"], 0.2, rtol=1e-12)
+    np.testing.assert_allclose(m["body_pos_rel"], 0.0, atol=1e-12)
+    np.testing.assert_allclose(m["joint"], 0.0, atol=1e-12)
+    # One body of B lifted by 0.2 m: its distance averaged over the bodies, global and root-relative.
+    moved = _perturbed(ref, "body_pos", 0.2)
+    m = error_metrics(moved, ref, tracking_errors(moved, ref, with_relative=True))
+    nb = ref.body_pos_w.shape[1]
+    np.testing.assert_allclose(m["root_pos_w"], 0.0, atol=1e-12)
+    np.testing.assert_allclose(m["body_pos_w"], 0.2 / nb, rtol=1e-12)
+    np.testing.assert_allclose(m["body_pos_rel"], 0.2 / nb, rtol=1e-9)
 
 
 def test_a_tighter_sigma_penalises_the_same_error_more(reference: ReferenceMotion) -> None:
