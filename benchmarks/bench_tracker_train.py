@@ -15,6 +15,7 @@ and ``RUN/learning_curve.png``.
 Usage::
 
     python benchmarks/bench_tracker_train.py [--clip PATH] [--out DIR] [--minutes 105] [--envs 128]
+        [--reward-sigma root_pos=0.1]
 """
 
 from __future__ import annotations
@@ -41,6 +42,12 @@ def main() -> int:
     parser.add_argument("--minutes", type=float, default=105.0)
     parser.add_argument("--envs", type=int, default=128)
     parser.add_argument("--episodes", type=int, default=256)
+    parser.add_argument(
+        "--reward-sigma",
+        nargs="*",
+        default=[],
+        help="TERM=SIGMA overrides passed to train tracker (default: the paper's sigmas)",
+    )
     args = parser.parse_args()
     if not args.clip.is_file():
         print(f"skipped: {args.clip} is absent (the dev clips live in ../shared/mocap)")
@@ -73,6 +80,7 @@ def main() -> int:
         "--seed",
         "0",
         "--no-randomize",
+        *(["--reward-sigma", *args.reward_sigma] if args.reward_sigma else []),
     ]
     if (run_dir / "config.json").exists():
         train = [*rs, "train", "tracker", "--resume", str(run_dir), "--iterations", "100000"]
