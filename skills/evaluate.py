@@ -188,15 +188,7 @@ def evaluate(
     )
     results = []
     videos = []
-    totals: dict[str, list[float]] = {
-        "success": [],
-        "w": [],
-        "rel": [],
-        "joint": [],
-        "len": [],
-        "root": [],
-        "steps": [],
-    }
+    steps: list[int] = []
     for c_idx, name in enumerate(reference.names):
         single = reference.single(c_idx)
         env = TrackingEnv(single, env_cfg)
@@ -206,32 +198,21 @@ def evaluate(
             env.close()
         figures.pop("tracking_return")
         results.append(ClipEval(name=name, episodes=episodes, **figures))
-        for key, value in (
-            ("success", figures["success_rate"]),
-            ("w", figures["body_pos_error_w"]),
-            ("rel", figures["body_pos_error_rel"]),
-            ("joint", figures["joint_error"]),
-            ("len", figures["mean_episode_s"]),
-            ("root", figures["root_pos_error_w"]),
-        ):
-            totals[key].append(value)
-        totals["steps"].append(trace["steps"])
+        steps.append(trace["steps"])
         if render_dir is not None:
             videos.append(str(_render(trace, single, Path(render_dir) / f"{name}.mp4")))
         logger.info(
             "%s: success %.2f, body error %.3f m", name, figures["success_rate"], figures["body_pos_error_w"]
         )
-    steps = np.asarray(totals["steps"], dtype=float)
-    weights = steps / steps.sum()
+    # Errors are averaged over control steps, so clips weigh by their steps; rates and durations by clip.
+    weights = np.asarray(steps, dtype=float) / sum(steps)
+    per_step = ("body_pos_error_w", "body_pos_error_rel", "joint_error", "root_pos_error_w")
+    per_clip = ("success_rate", "mean_episode_s")
     overall = ClipEval(
         name="overall",
         episodes=episodes * len(results),
-        success_rate=float(np.mean(totals["success"])),
-        body_pos_error_w=float(np.dot(weights, totals["w"])),
-        body_pos_error_rel=float(np.dot(weights, totals["rel"])),
-        joint_error=float(np.dot(weights, totals["joint"])),
-        mean_episode_s=float(np.mean(totals["len"])),
-        root_pos_error_w=float(np.dot(weights, totals["root"])),
+        **{f: float(np.dot(weights, [getattr(r, f) for r in results])) for f in per_step},
+        **{f: float(np.mean([getattr(r, f) for r in results])) for f in per_clip},
     )
     return EvalResult(
         run=str(run),
