@@ -106,11 +106,12 @@ def _reward_config(pairs: tuple[str, ...]) -> TrackingRewardConfig:
     for pair in pairs:
         name, sep, value = pair.partition("=")
         try:
-            sigmas[name.strip()] = float(value)
+            sigma = float(value) if sep else None
         except ValueError:
-            sep = ""
-        if not sep:
+            sigma = None
+        if sigma is None:
             raise InputError(f"--reward-sigma: expected TERM=SIGMA such as root_pos=0.1, got {pair!r}")
+        sigmas[name.strip()] = sigma
     try:
         return TrackingRewardConfig().with_sigmas(sigmas)
     except ValueError as err:
