@@ -15,7 +15,7 @@ and ``RUN/learning_curve.png``.
 Usage::
 
     python benchmarks/bench_tracker_train.py [--clip PATH] [--out DIR] [--minutes 105] [--envs 128]
-        [--reward-sigma root_pos=0.1]
+        [--reward-sigma root_pos=0.1] [--mini-batches 1]
 """
 
 from __future__ import annotations
@@ -47,6 +47,12 @@ def main() -> int:
         nargs="*",
         default=[],
         help="TERM=SIGMA overrides passed to train tracker (default: the paper's sigmas)",
+    )
+    parser.add_argument(
+        "--mini-batches",
+        type=int,
+        default=None,
+        help="PPO mini-batches per epoch passed to train tracker (default: the toolkit's, 4)",
     )
     args = parser.parse_args()
     if not args.clip.is_file():
@@ -81,6 +87,7 @@ def main() -> int:
         "0",
         "--no-randomize",
         *(["--reward-sigma", *args.reward_sigma] if args.reward_sigma else []),
+        *(["--mini-batches", str(args.mini_batches)] if args.mini_batches else []),
     ]
     if (run_dir / "config.json").exists():
         train = [*rs, "train", "tracker", "--resume", str(run_dir), "--iterations", "100000"]

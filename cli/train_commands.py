@@ -44,6 +44,9 @@ class TrainTracker:
     """Iterations between checkpoints."""
     init_noise_std: float = 0.5
     """Initial action standard deviation of the policy."""
+    mini_batches: int = 4
+    """PPO mini-batches per learning epoch (BeyondMimic's 4). With few environments, 1 keeps the adaptive
+    learning rate off its floor: each mini-batch of a 128-env rollout is small and noisy."""
     randomize: bool = True
     """Domain randomisation (friction, masses, gains, pushes)."""
     reward_sigma: tuple[str, ...] = ()
@@ -90,7 +93,7 @@ class TrainTracker:
                 randomization=DomainRandomizationConfig(enabled=self.randomize),
                 reward=_reward_config(self.reward_sigma),
             ),
-            ppo=PPOConfig(init_noise_std=self.init_noise_std),
+            ppo=PPOConfig(init_noise_std=self.init_noise_std, num_mini_batches=self.mini_batches),
         )
         last = train(cfg, self.out, on_iteration=_progress())
         sys.stdout.write(f"{last}\n")

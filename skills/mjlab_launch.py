@@ -356,10 +356,16 @@ def launch_from_cli(cmd: TrainTracker) -> int:
             "--no-randomize: not supported by --backend mjlab (its task's randomisation is fixed)"
         )
     # Any value other than the command's own default was asked for explicitly, and cannot be honoured.
-    if cmd.init_noise_std != type(cmd).__dataclass_fields__["init_noise_std"].default:
-        raise InputError(
-            "--init-noise-std: not supported by --backend mjlab (its task starts from a std of 1.0)"
-        )
+    defaults = type(cmd).__dataclass_fields__
+    unsupported = {
+        "init_noise_std": "its task starts from a std of 1.0",
+        "mini_batches": "pass mjlab's --agent.algorithm.num-mini-batches through ROBOSTRIKER_MJLAB_ARGS",
+        "reward_sigma": "its task's reward is mjlab's own",
+    }
+    for field, why in unsupported.items():
+        if getattr(cmd, field) != defaults[field].default:
+            flag = "--" + field.replace("_", "-")
+            raise InputError(f"{flag}: not supported by --backend mjlab ({why})")
     if cmd.threads is not None:
         logger.warning("--threads is ignored by --backend mjlab (it steps the physics on the GPU)")
     command_line = shlex.join(["robostriker", *sys.argv[1:]])

@@ -127,7 +127,7 @@ def test_cli_refuses_unknown_release_or_clip_in_one_line(library: Path, tmp_path
     assert not (tmp_path / "r").exists()
 
 
-def test_cli_reward_sigma_reaches_the_saved_config_and_its_resume(
+def test_cli_reward_sigma_and_mini_batches_reach_the_saved_config_and_its_resume(
     library: Path, tmp_path: Path, capsys
 ) -> None:  # type: ignore[no-untyped-def]
     run = tmp_path / "r"
@@ -138,11 +138,17 @@ def test_cli_reward_sigma_reaches_the_saved_config_and_its_resume(
     assert main([*base, "-o", str(run), "--reward-sigma", "root_pz=0.1"]) == 2
     assert "root_pos, root_ori" in capsys.readouterr().err
     assert not run.exists()
-    assert main([*base, "-o", str(run), "--iterations", "1", "--reward-sigma", "root_pos=0.1"]) == 0
+    assert main([*base, "-o", str(run), "--mini-batches", "0"]) == 2
+    assert "num_mini_batches" in capsys.readouterr().err
+    assert not run.exists()
+    tuned = ["--reward-sigma", "root_pos=0.1", "--mini-batches", "1"]
+    assert main([*base, "-o", str(run), "--iterations", "1", *tuned]) == 0
     cfg = read_config(run)
     assert cfg.env.reward.root_pos.sigma == 0.1 and cfg.env.reward.body_pos.sigma == 0.3
+    assert cfg.ppo.num_mini_batches == 1
     assert main(["train", "tracker", "--resume", str(run), "--iterations", "2"]) == 0
     assert read_config(run).env.reward.root_pos.sigma == 0.1
+    assert read_config(run).ppo.num_mini_batches == 1
     assert [it for it, _ in checkpoints(run)] == [1, 2]
 
 
