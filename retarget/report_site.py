@@ -15,10 +15,10 @@ The site needs no network at all: the style sheet and the script are inline (rep
 fonts are the system's, and images and videos are files beside the pages, linked relatively, so the
 folder can be opened from disk, zipped, or served by any static host.
 
-Names and tags come from users and from other tools, so every one of them is escaped wherever it lands
-in HTML, attributes included, and page file names never contain them: a page's stem is a slug of the
-name plus a hash of it (:func:`page_stem`). The pages' Content Security Policy admits only their own
-inline style and script, which a smuggled ``<script>`` could not match.
+The pages themselves are built as strings by :mod:`report_pages`, which escapes every name and tag
+(they come from users and from other tools) wherever it lands in HTML and keeps them out of file names.
+The pages' Content Security Policy admits only their own inline style and script, which a smuggled
+``<script>`` could not match.
 
 The site is built in a temp folder beside ``SITE`` and renamed into place when complete, so an existing
 report is replaced only by a whole new one; a failed run leaves the old site as it was.
@@ -26,23 +26,17 @@ report is replaced only by a whole new one; a failed run leaves the old site as 
 
 from __future__ import annotations
 
-import hashlib
-import html
 import io
 import json
 import logging
-import math
 import os
-import re
 import secrets
 import shutil
 import tempfile
-from collections import Counter
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -52,9 +46,20 @@ from robostriker.retarget import g1_constants, torque
 from robostriker.retarget.clip import RobotClip, load_clip
 from robostriker.retarget.library import Entry, Library, Release, open_library
 from robostriker.retarget.library_lock import fsync_dir
-from robostriker.retarget.library_stats import GroupStats, StatsResult, plot_stats
+from robostriker.retarget.library_stats import StatsResult, plot_stats
 from robostriker.retarget.provenance import toolkit_version
-from robostriker.retarget.report_assets import SCRIPT, STYLE, content_security_policy
+from robostriker.retarget.report_pages import (
+    CLIPS_DIR,
+    INDEX_FILE,
+    Asset,
+    ClipPage,
+    clip_body,
+    document,
+    index_body,
+    key_metrics,
+    page_stem,
+    validation_status,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -63,8 +68,6 @@ FloatArray = NDArray[np.float64]
 REPORT_FORMAT = "robostriker-library-report"
 REPORT_FORMAT_VERSION = 1
 REPORT_FILE = "report.json"
-INDEX_FILE = "index.html"
-CLIPS_DIR = "clips"
 
 VIDEO_SIZE = (320, 240)
 """Width and height of the rendered videos [px]: small, since software rendering makes a few frames/s."""
@@ -72,100 +75,6 @@ VIDEO_FPS = 12.0
 """Rate of the rendered videos [Hz]."""
 
 _GRAVITY = 9.81
-# What a table shows where a clip has no value.
-_MISSING = "\N{EN DASH}"
-
-
-# -- Key metrics ---------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class KeyMetrics:
-    """The quality columns of the index for one clip; None where the entry does not record a value.
-
-    The validation summary is preferred, since every clip that was validated has it (imported clips
-    included); the retarget report's metrics fill in for clips added without validation.
-
-    Attributes:
-        velocity_ratio: Peak |joint velocity| / official velocity limit [-].
-        self_penetration_m: Deepest contact between bodies that may not touch [m].
-        skating_mps: 95th percentile of the horizontal sole speed in stance [m/s].
-        torque_over_frac: Fraction of frames with any joint torque over its limit [-].
-        torque_peak_ratio: Peak |joint torque| / effort limit over all joints and frames [-].
-        failed: The attributes above whose validation check failed.
-    """
-
-    velocity_ratio: float | None = None
-    self_penetration_m: float | None = None
-    skating_mps: float | None = None
-    torque_over_frac: float | None = None
-    torque_peak_ratio: float | None = None
-    failed: frozenset[str] = frozenset()
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "velocity_ratio": self.velocity_ratio,
-            "self_penetration_m": self.self_penetration_m,
-            "skating_mps": self.skating_mps,
-            "torque_over_frac": self.torque_over_frac,
-            "torque_peak_ratio": self.torque_peak_ratio,
-        }
-
-
-# (attribute, validation check, retarget report metric)
-_KEY_SOURCES = (
-    ("velocity_ratio", "joint_velocity", "peak_joint_velocity_ratio"),
-    ("self_penetration_m", "self_penetration", "self_penetration_max_m"),
-    ("skating_mps", "foot_skating", "stance_skating_p95_mps"),
-    ("torque_over_frac", "torque", None),
-)
-
-
-def _number(x: Any) -> float | None:
-    if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
-        return None
-    return float(x)
-
-
-def _checks(entry: Entry) -> dict[str, dict[str, Any]]:
-    checks = (entry.validation or {}).get("checks")
-    return {str(k): v for k, v in checks.items() if isinstance(v, dict)} if isinstance(checks, dict) else {}
-
-
-def key_metrics(entry: Entry) -> KeyMetrics:
-    """The index's quality columns of ``entry``, from its validation summary or its retarget metrics."""
-    checks = _checks(entry)
-    values: dict[str, float | None] = {}
-    failed = set()
-    for attr, check, metric in _KEY_SOURCES:
-        result = checks.get(check, {})
-        value = _number(result.get("value"))
-        if value is None and metric is not None:
-            value = _number(entry.metrics.get(metric))
-        values[attr] = value
-        if result.get("status") == "fail":
-            failed.add(attr)
-    peak = _number(checks.get("torque", {}).get("peak_ratio"))
-    if "torque_over_frac" in failed:
-        failed.add("torque_peak_ratio")
-    return KeyMetrics(**values, torque_peak_ratio=peak, failed=frozenset(failed))
-
-
-def validation_status(entry: Entry) -> str:
-    """``"pass"``, ``"fail"``, or ``"none"`` for a clip added without validation."""
-    if entry.validation is None:
-        return "none"
-    return "pass" if entry.validation.get("passed") else "fail"
-
-
-def page_stem(name: str) -> str:
-    """The file stem of a clip's page and figures: a slug of ``name`` and a hash of it.
-
-    The slug keeps the file readable; the hash keeps it unique (two names with the same slug differ in
-    their hash) and means no character of the name ever reaches the file system or a URL.
-    """
-    slug = re.sub(r"[^A-Za-z0-9_-]+", "-", name).strip("-_")[:48].rstrip("-_") or "clip"
-    return f"{slug}-{hashlib.sha256(name.encode('utf-8')).hexdigest()[:10]}"
 
 
 # -- Torque over time --------------------------------------------------------------------------------
@@ -294,29 +203,6 @@ def _plain(text: str) -> str:
 # -- Writing the site --------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class _Asset:
-    """One figure or video of a clip page: its file beside the page, or why there is none."""
-
-    title: str
-    file: str | None
-    caption: str
-    width: int = 0
-    height: int = 0
-
-
-@dataclass(frozen=True)
-class _ClipPage:
-    entry: Entry
-    stem: str
-    metrics: KeyMetrics
-
-    @property
-    def href(self) -> str:
-        """The page, relative to the index."""
-        return f"{CLIPS_DIR}/{self.stem}.html"
-
-
 def write_report(
     library_dir: str | os.PathLike[str],
     out_dir: str | os.PathLike[str],
@@ -433,7 +319,7 @@ def _build(
 ) -> None:
     (site / CLIPS_DIR).mkdir()
     plot_stats(stats, site / "stats.png")
-    pages = [_ClipPage(e, page_stem(e.name), key_metrics(e)) for e, _ in pairs]
+    pages = [ClipPage(e, page_stem(e.name), key_metrics(e)) for e, _ in pairs]
     by_name = {p.entry.name: p for p in pages}
     label = version or "working state"
     generated = _now()
@@ -446,14 +332,14 @@ def _build(
             asset, render_error = _video(clip, site / CLIPS_DIR, page.stem)
             assets.append(asset)
         else:
-            assets.append(_Asset("Video", None, f"No video: {render_error}."))
+            assets.append(Asset("Video", None, f"No video: {render_error}."))
         neighbours = (pages[i - 1] if i > 0 else None, pages[i + 1] if i + 1 < len(pages) else None)
-        body = _clip_body(
+        body = clip_body(
             page, assets, lib=lib, label=label, by_name=by_name, neighbours=neighbours, generated=generated
         )
-        _write_text(site / page.href, _document(f"{entry.name} · {label}", body, script=False))
-    index = _index_body(pages, lib=lib, stats=stats, release=release, label=label, generated=generated)
-    _write_text(site / INDEX_FILE, _document(f"Motion library {lib.root.name} · {label}", index, script=True))
+        _write_text(site / page.href, document(f"{entry.name} · {label}", body, script=False))
+    index = index_body(pages, lib=lib, stats=stats, release=release, label=label, generated=generated)
+    _write_text(site / INDEX_FILE, document(f"Motion library {lib.root.name} · {label}", index, script=True))
     summary = {
         "format": REPORT_FORMAT,
         "format_version": REPORT_FORMAT_VERSION,
@@ -477,7 +363,7 @@ def _build(
     _write_text(site / REPORT_FILE, json.dumps(summary, indent=2, ensure_ascii=False) + "\n")
 
 
-def _figures(clip: RobotClip, entry: Entry, folder: Path, stem: str) -> list[_Asset]:
+def _figures(clip: RobotClip, entry: Entry, folder: Path, stem: str) -> list[Asset]:
     """The quality and torque plots of one clip; a clip the plots cannot read gets a note instead."""
     from robostriker.retarget.plot import plot_clip
 
@@ -486,7 +372,7 @@ def _figures(clip: RobotClip, entry: Entry, folder: Path, stem: str) -> list[_As
     try:
         plot_clip(clip, folder / quality, title=_plain(entry.name), width=1200, height=1000)
         assets.append(
-            _Asset(
+            Asset(
                 "Feet, fists and joint speeds",
                 quality,
                 "Sole heights with the stance phases behind them, the contact flags, the fist speeds, and "
@@ -500,12 +386,12 @@ def _figures(clip: RobotClip, entry: Entry, folder: Path, stem: str) -> list[_As
         # Clips that fail validation (other joints, wrong shapes) are still listed; their page says why
         # the plots are missing rather than the whole report failing.
         logger.warning("%s: no quality plot: %s", entry.name, exc)
-        assets.append(_Asset("Feet, fists and joint speeds", None, f"No plot: {exc}"))
+        assets.append(Asset("Feet, fists and joint speeds", None, f"No plot: {exc}"))
     torque_png = f"{stem}.torque.png"
     try:
         plot_torque(torque_series(clip), folder / torque_png, title=entry.name)
         assets.append(
-            _Asset(
+            Asset(
                 "Joint torques",
                 torque_png,
                 "Floating-base inverse dynamics with the stance feet on the floor (torque.py): each "
@@ -517,11 +403,11 @@ def _figures(clip: RobotClip, entry: Entry, folder: Path, stem: str) -> list[_As
         )
     except (ValueError, RuntimeError, ImportError) as exc:
         logger.warning("%s: no torque plot: %s", entry.name, exc)
-        assets.append(_Asset("Joint torques", None, f"No torque plot: {exc}"))
+        assets.append(Asset("Joint torques", None, f"No torque plot: {exc}"))
     return assets
 
 
-def _video(clip: RobotClip, folder: Path, stem: str) -> tuple[_Asset, str | None]:
+def _video(clip: RobotClip, folder: Path, stem: str) -> tuple[Asset, str | None]:
     """Render one clip; returns the asset and, where rendering is impossible here, the reason."""
     from robostriker.retarget.render import RenderUnavailable, render_clip
 
@@ -532,13 +418,13 @@ def _video(clip: RobotClip, folder: Path, stem: str) -> tuple[_Asset, str | None
     except RenderUnavailable as exc:
         logger.warning("no videos in the report: %s", exc)
         reason = str(exc).rstrip(".")
-        return _Asset("Video", None, f"No video: {reason}."), reason
+        return Asset("Video", None, f"No video: {reason}."), reason
     except ValueError as exc:
         # This clip only (its joints are not the G1's, say); the next one may render.
         logger.warning("no video of this clip: %s", exc)
-        return _Asset("Video", None, f"No video: {exc}"), None
+        return Asset("Video", None, f"No video: {exc}"), None
     caption = f"The G1 replaying the clip at {VIDEO_FPS:g} Hz, {width} x {height} px."
-    return _Asset("Video", name, caption, width, height), None
+    return Asset("Video", name, caption, width, height), None
 
 
 def _write_text(path: Path, text: str) -> None:
@@ -546,399 +432,8 @@ def _write_text(path: Path, text: str) -> None:
     path.write_text(text, encoding="utf-8")
 
 
-def _date(iso: str) -> str:
-    """An ISO 8601 UTC time (``2025-01-31T12:00:00Z``) as the pages show dates; other text as it is."""
-    try:
-        return datetime.fromisoformat(iso).astimezone(UTC).strftime("%Y-%m-%d %H:%M UTC")
-    except ValueError:
-        return iso
-
-
 def _now() -> str:
     # SOURCE_DATE_EPOCH (the reproducible-builds convention) pins the date, for byte-identical sites.
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
     stamp = datetime.fromtimestamp(int(epoch), UTC) if epoch else datetime.now(UTC)
     return stamp.strftime("%Y-%m-%d %H:%M UTC")
-
-
-# -- HTML --------------------------------------------------------------------------------------------
-
-
-def esc(value: object) -> str:
-    """``value`` as HTML text, safe in element content and in quoted attributes alike."""
-    return html.escape(str(value), quote=True)
-
-
-def _document(title: str, body: str, *, script: bool) -> str:
-    csp = content_security_policy(script=script)
-    # The style and script blocks must hold exactly STYLE and SCRIPT: the policy admits them by hash.
-    script_block = f"<script>{SCRIPT}</script>\n" if script else ""
-    return (
-        "<!DOCTYPE html>\n"
-        '<html lang="en">\n<head>\n<meta charset="utf-8">\n'
-        '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
-        f'<meta http-equiv="Content-Security-Policy" content="{esc(csp)}">\n'
-        f'<meta name="generator" content="robostriker {esc(toolkit_version())}">\n'
-        # An empty icon: without one a served site would ask the host for /favicon.ico.
-        '<link rel="icon" href="data:,">\n'
-        f"<title>{esc(title)}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n"
-        f"{body}\n{script_block}</body>\n</html>\n"
-    )
-
-
-def _fmt(value: float | None, spec: str, scale: float = 1.0) -> str:
-    return _MISSING if value is None else format(value * scale, spec)
-
-
-def _num_cell(value: float | None, spec: str, *, scale: float = 1.0, bad: bool = False) -> str:
-    """A numeric table cell; the raw value goes in ``data-value`` for the sort, the rounded one shows."""
-    raw = "" if value is None else repr(float(value))
-    cls = "num bad" if bad else "num"
-    return f'<td class="{cls}" data-value="{raw}">{_fmt(value, spec, scale)}</td>'
-
-
-def _badge(status: str) -> str:
-    text = {"pass": "pass", "fail": "FAIL", "skip": "skipped", "none": "not validated"}.get(status, status)
-    return f'<span class="badge {esc(status)}">{esc(text)}</span>'
-
-
-def _tags(tags: Iterable[str]) -> str:
-    return (
-        " ".join(f'<span class="tag">{esc(t)}</span>' for t in tags)
-        or f'<span class="muted">{_MISSING}</span>'
-    )
-
-
-def _kv_table(rows: Iterable[tuple[str, str]]) -> str:
-    """A two-column table; the keys are escaped here, the values must arrive as HTML already."""
-    body = "\n".join(f"<tr><th>{esc(k)}</th><td>{v}</td></tr>" for k, v in rows)
-    return f'<table class="kv">\n{body}\n</table>'
-
-
-def _code(value: Any) -> str:
-    return f'<span class="muted">{_MISSING}</span>' if value in (None, "") else f"<code>{esc(value)}</code>"
-
-
-def _header(link: str, text: str) -> str:
-    return f'<header class="top"><div><a href="{esc(link)}">{esc(text)}</a></div></header>'
-
-
-def _footer(generated: str) -> str:
-    return (
-        f"<footer>Written by robostriker {esc(toolkit_version())} on {esc(generated)}. Every clip file was "
-        "rehashed against its id when this report was written.</footer>"
-    )
-
-
-def _group_table(title: str, groups: Mapping[str, GroupStats], total: GroupStats | None) -> str:
-    rows = [
-        f"<tr><td>{esc(name)}</td><td class='num'>{g.clips}</td><td class='num'>{g.duration_s:.1f}</td>"
-        f"<td class='num'>{g.frames}</td></tr>"
-        for name, g in groups.items()
-    ]
-    if total is not None:
-        rows.append(
-            f"<tr><th>all clips</th><th class='num'>{total.clips}</th>"
-            f"<th class='num'>{total.duration_s:.1f}</th><th class='num'>{total.frames}</th></tr>"
-        )
-    return (
-        f"<table><thead><tr><th>{esc(title)}</th><th class='num'>clips</th><th class='num'>duration [s]</th>"
-        f"<th class='num'>frames</th></tr></thead><tbody>{''.join(rows)}</tbody></table>"
-    )
-
-
-# (header, unit, type, tooltip)
-_INDEX_COLUMNS = (
-    ("clip", "", "text", "the clip's name in the library"),
-    ("tags", "", "text", ""),
-    ("split", "", "text", ""),
-    ("duration", "s", "number", ""),
-    ("frames", "", "number", ""),
-    ("validation", "", "text", "all validation checks; a skipped check does not fail a clip"),
-    ("joint speed", "/ limit", "number", "peak joint speed over its official velocity limit"),
-    ("self-pen.", "mm", "number", "deepest contact between bodies that may not touch"),
-    ("skating", "mm/s", "number", "95th percentile of the sole speed in stance"),
-    ("torque over", "% frames", "number", "share of frames with a joint torque over its limit"),
-    ("torque peak", "/ limit", "number", "peak joint torque over its effort limit"),
-)
-
-
-def _index_row(p: _ClipPage) -> str:
-    e, m = p.entry, p.metrics
-    status = validation_status(e)
-    failed = ", ".join(str(f) for f in (e.validation or {}).get("failed") or [])
-    title = f' title="failed: {esc(failed)}"' if failed else ""
-    search = " ".join((e.name, *e.tags, e.split, status)).lower()
-    cells = [
-        f'<td><a href="{esc(p.href)}">{esc(e.name)}</a></td>',
-        f"<td>{_tags(e.tags)}</td>",
-        f"<td>{esc(e.split)}</td>",
-        _num_cell(e.duration_s, ".2f"),
-        _num_cell(float(e.frames), ".0f"),
-        f'<td data-value="{esc(status)}"{title}>{_badge(status)}</td>',
-        _num_cell(m.velocity_ratio, ".2f", bad="velocity_ratio" in m.failed),
-        _num_cell(m.self_penetration_m, ".1f", scale=1e3, bad="self_penetration_m" in m.failed),
-        _num_cell(m.skating_mps, ".1f", scale=1e3, bad="skating_mps" in m.failed),
-        _num_cell(m.torque_over_frac, ".1f", scale=100.0, bad="torque_over_frac" in m.failed),
-        _num_cell(m.torque_peak_ratio, ".2f", bad="torque_peak_ratio" in m.failed),
-    ]
-    return f'<tr data-search="{esc(search)}">{"".join(cells)}</tr>'
-
-
-def _counted(values: Iterable[Any], *, short: bool = False) -> str:
-    """Distinct values with how many clips carry each, most common first."""
-    counts = Counter("unknown" if v in (None, "") else str(v) for v in values)
-    if not counts:
-        return f'<span class="muted">{_MISSING}</span>'
-    items = [
-        f"<code>{esc(v[:12] + '…' if short and len(v) > 12 else v)}</code> ({n} clip{'s' * (n != 1)})"
-        for v, n in counts.most_common()
-    ]
-    return "<br>".join(items)
-
-
-def _index_body(
-    pages: Sequence[_ClipPage],
-    *,
-    lib: Library,
-    stats: StatsResult,
-    release: Release | None,
-    label: str,
-    generated: str,
-) -> str:
-    entries = [p.entry for p in pages]
-    status = Counter(validation_status(e) for e in entries)
-    if release is not None:
-        lead = (
-            f"Release <b>{esc(release.version)}</b> of <code>{esc(lib.root)}</code>, frozen on "
-            f"{esc(_date(release.date))}: {esc(release.message)}"
-        )
-    else:
-        latest = lib.versions()[-1:] or ["none yet"]
-        lead = (
-            f"The <b>working state</b> of <code>{esc(lib.root)}</code>, which may change; the latest "
-            f"release is {esc(latest[0])}."
-        )
-    total_s = stats.total.duration_s
-    duration = f"{total_s:.1f} s" if total_s < 120.0 else f"{total_s / 60.0:.1f} min"
-    cards = [
-        (str(stats.total.clips), "clips", ""),
-        (duration, f"of motion ({stats.total.frames} frames)", ""),
-        (str(status["pass"]), "pass validation", ""),
-        (str(status["fail"]), "fail validation", " fail" if status["fail"] else ""),
-        (str(status["none"]), "not validated", ""),
-    ]
-    card_html = "".join(
-        f'<div class="card{cls}"><b>{esc(v)}</b><span>{esc(t)}</span></div>' for v, t, cls in cards
-    )
-    heads = "".join(
-        f'<th scope="col" data-type="{kind}"'
-        + (' class="num"' if kind == "number" else "")
-        + (f' title="{esc(tip)}"' if tip else "")
-        + f'><button type="button"><span>{esc(name)}</span>'
-        + (f"<small>{esc(unit)}</small>" if unit else "")
-        + "</button></th>"
-        for name, unit, kind, tip in _INDEX_COLUMNS
-    )
-    rows = "\n".join(_index_row(p) for p in pages)
-    if pages:
-        table = (
-            '<p class="filter"><label>Filter <input id="filter" type="search" '
-            'placeholder="name, tag, split or pass/fail"></label> '
-            f'<span class="muted"><span id="shown">{len(pages)}</span> of {len(pages)} shown; click a '
-            "column header to sort.</span></p>\n"
-            f'<div class="scroll"><table id="clips" class="sortable">\n<thead><tr>{heads}</tr></thead>\n'
-            f"<tbody>\n{rows}\n</tbody>\n</table></div>"
-        )
-    else:
-        table = '<p class="note">This version holds no clips.</p>'
-    prov = [p.entry.provenance for p in pages]
-    mirrors = sum(e.mirror_of is not None for e in entries)
-    prov_rows = []
-    if release is not None:
-        prov_rows += [
-            ("release manifest sha256", _code(release.manifest_sha256)),
-            ("released with robostriker", _code(release.toolkit_version)),
-        ]
-    prov_rows += [
-        ("source files", f"{len({d.get('source') for d in prov if d.get('source')})} distinct"),
-        ("mirrored clips", str(mirrors)),
-        ("toolkit versions", _counted(d.get("toolkit_version") for d in prov)),
-        ("robots", _counted(d.get("robot") for d in prov)),
-        ("robot model hashes", _counted((d.get("robot_model_hash") for d in prov), short=True)),
-        ("mapping config hashes", _counted((d.get("mapping_config_sha256") for d in prov), short=True)),
-    ]
-    models = {d.get("robot_model_hash") for d in prov}
-    warn = (
-        f'<p class="note">The clips were made with {len(models)} different robot models; compare their '
-        "metrics with care.</p>"
-        if len(models) > 1
-        else ""
-    )
-    return "\n".join(
-        [
-            _header(INDEX_FILE, f"robostriker · motion library {lib.root.name}"),
-            "<main>",
-            f"<h1>Motion library {esc(lib.root.name)} <span class='muted'>· {esc(label)}</span></h1>",
-            f'<p class="lead">{lead}</p>',
-            f'<div class="cards">{card_html}</div>',
-            "<h2>Clips</h2>",
-            table,
-            "<h2>Totals per split and tag</h2>",
-            '<p class="muted">A clip counts once under each of its tags, so the tags can add up to more '
-            "than the total.</p>",
-            '<div class="row">',
-            _group_table("split", stats.by_split, stats.total),
-            _group_table("tag", stats.by_tag, None),
-            "</div>",
-            '<figure><img src="stats.png" width="1080" height="432" alt="Duration per tag and per split">'
-            "</figure>",
-            "<h2>Provenance</h2>",
-            warn,
-            _kv_table(prov_rows),
-            "</main>",
-            _footer(generated),
-        ]
-    )
-
-
-# Check values shown in friendlier units than the summary stores: (scale, unit).
-_CHECK_UNITS = {
-    "kinematics": (1e3, "mm"),
-    "ground_penetration": (1e3, "mm"),
-    "self_penetration": (1e3, "mm"),
-    "foot_skating": (1e3, "mm/s"),
-    "torque": (100.0, "% of frames"),
-}
-
-
-def _quantity(check: str, value: Any, unit: str) -> str:
-    scale, shown = _CHECK_UNITS.get(check, (1.0, unit))
-    if isinstance(value, list | tuple):
-        parts = [_number(v) for v in value]
-        text = " to ".join(_fmt(v, ".4g", scale) for v in parts)
-    else:
-        text = _fmt(_number(value), ".4g", scale)
-    return esc(f"{text} {shown}".strip()) if text != _MISSING else _MISSING
-
-
-def _checks_table(entry: Entry) -> str:
-    checks = _checks(entry)
-    if entry.validation is None:
-        return (
-            '<p class="note">This clip was added without validation; <code>robostriker validate</code> '
-            "checks it, and adding it again stores the result.</p>"
-        )
-    from robostriker.retarget.validate import CHECKS
-
-    order = [c for c in CHECKS if c in checks] + sorted(set(checks) - set(CHECKS))
-    rows = []
-    for name in order:
-        c = checks[name]
-        status = str(c.get("status", ""))
-        unit = str(c.get("unit", ""))
-        rows.append(
-            f"<tr><td>{esc(name)}</td><td>{_badge(status)}</td>"
-            f"<td class='num'>{_quantity(name, c.get('value'), unit)}</td>"
-            f"<td class='num'>{_quantity(name, c.get('threshold'), unit)}</td>"
-            f"<td>{esc(c.get('detail', ''))}</td></tr>"
-        )
-    digest = entry.validation.get("config_digest")
-    note = f'<p class="muted">Thresholds: config digest {_code(str(digest)[:12])}.</p>' if digest else ""
-    return (
-        "<div class='scroll'><table><thead><tr><th>check</th><th>result</th><th class='num'>value</th>"
-        "<th class='num'>threshold</th><th>detail</th></tr></thead>"
-        f"<tbody>{''.join(rows)}</tbody></table></div>{note}"
-    )
-
-
-_PROVENANCE_LABELS = {
-    "source": "source file",
-    "source_sha256": "source sha256",
-    "mapping_config_sha256": "mapping config sha256",
-    "robot": "robot",
-    "robot_model_hash": "robot model hash",
-    "toolkit_version": "toolkit version",
-    "command": "command",
-}
-
-
-def _asset_html(a: _Asset) -> str:
-    if a.file is None:
-        return f'<h2>{esc(a.title)}</h2>\n<p class="note">{esc(a.caption)}</p>'
-    if a.file.endswith(".mp4"):
-        media = (
-            f'<video src="{esc(a.file)}" width="{a.width}" height="{a.height}" controls loop muted '
-            'playsinline preload="auto"></video>'
-        )
-    else:
-        media = f'<img src="{esc(a.file)}" width="{a.width}" height="{a.height}" alt="{esc(a.title)}">'
-    return f"<h2>{esc(a.title)}</h2>\n<figure>{media}<figcaption>{esc(a.caption)}</figcaption></figure>"
-
-
-def _clip_body(
-    page: _ClipPage,
-    assets: Sequence[_Asset],
-    *,
-    lib: Library,
-    label: str,
-    by_name: Mapping[str, _ClipPage],
-    neighbours: tuple[_ClipPage | None, _ClipPage | None],
-    generated: str,
-) -> str:
-    e, m = page.entry, page.metrics
-    status = validation_status(e)
-
-    def link(p: _ClipPage | None, before: str = "", after: str = "") -> str:
-        # Pages of one version sit side by side, so a page links to another by its file name alone.
-        if p is None:
-            return "<span></span>"
-        return f'<a href="{esc(p.stem)}.html">{esc(before)}{esc(p.entry.name)}{esc(after)}</a>'
-
-    def value(x: float | None, spec: str, scale: float = 1.0, unit: str = "") -> str:
-        return _fmt(x, spec, scale) + (f" {unit}" if x is not None and unit else "")
-
-    mirror = by_name.get(e.mirror_of) if e.mirror_of else None
-    mirror_html = link(mirror) if mirror else _code(e.mirror_of)
-    cards = [
-        (f"{e.duration_s:.2f} s", f"{e.frames} frames at {e.fps:g} Hz"),
-        (value(m.velocity_ratio, ".2f"), "peak joint speed / limit"),
-        (value(m.self_penetration_m, ".1f", 1e3, "mm"), "deepest self-penetration"),
-        (value(m.skating_mps, ".1f", 1e3, "mm/s"), "stance skating (p95)"),
-        (value(m.torque_over_frac, ".1f", 100.0, "%"), "frames over a torque limit"),
-    ]
-    card_html = "".join(f'<div class="card"><b>{esc(v)}</b><span>{esc(t)}</span></div>' for v, t in cards)
-    prov = dict(e.provenance)
-    prov_rows = [("clip id (sha256 of the file)", _code(e.id)), ("mirror of", mirror_html)]
-    prov_rows += [(text, _code(prov.pop(key, None))) for key, text in _PROVENANCE_LABELS.items()]
-    # Whatever an importer added (format, detected order, ...) is shown too, under its own key.
-    prov_rows += [(key, _code(json.dumps(v) if isinstance(v, dict | list) else v)) for key, v in prov.items()]
-    metric_rows = [
-        (k, _code(f"{v:.6g}" if isinstance(v, float) else v)) for k, v in sorted(e.metrics.items())
-    ]
-    metrics_html = (
-        f"<details><summary>All {len(metric_rows)} metrics of the retarget report</summary>"
-        f"{_kv_table(metric_rows)}</details>"
-        if metric_rows
-        else '<p class="muted">No retarget report was stored with this clip.</p>'
-    )
-    prev, nxt = neighbours
-    return "\n".join(
-        [
-            _header("../" + INDEX_FILE, f"← motion library {lib.root.name} · {label}"),
-            "<main>",
-            f'<nav class="pager">{link(prev, before="← ")}{link(nxt, after=" →")}</nav>',
-            f"<h1>{esc(e.name)}</h1>",
-            f'<p class="lead">{_badge(status)} {_tags(e.tags)} split <b>{esc(e.split)}</b></p>',
-            f'<div class="cards">{card_html}</div>',
-            "<h2>Validation</h2>",
-            _checks_table(e),
-            *(_asset_html(a) for a in assets),
-            "<h2>Provenance</h2>",
-            _kv_table(prov_rows),
-            "<h2>Retarget metrics</h2>",
-            metrics_html,
-            "</main>",
-            _footer(generated),
-        ]
-    )

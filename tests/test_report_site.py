@@ -21,13 +21,8 @@ from robostriker.retarget.clip import RobotClip, load_clip, save_clip
 from robostriker.retarget.kinematics import clip_from_qpos
 from robostriker.retarget.library import Entry, Library, init_library
 from robostriker.retarget.report_assets import SCRIPT, STYLE
-from robostriker.retarget.report_site import (
-    key_metrics,
-    page_stem,
-    torque_series,
-    validation_status,
-    write_report,
-)
+from robostriker.retarget.report_pages import key_metrics, page_stem, validation_status
+from robostriker.retarget.report_site import torque_series, write_report
 
 FPS = 50.0
 SCRIPT_NAME = "<script>alert(1)</script>"
