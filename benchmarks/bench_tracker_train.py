@@ -87,7 +87,7 @@ def main() -> int:
         "0",
         "--no-randomize",
         *(["--reward-sigma", *args.reward_sigma] if args.reward_sigma else []),
-        *(["--mini-batches", str(args.mini_batches)] if args.mini_batches else []),
+        *(["--mini-batches", str(args.mini_batches)] if args.mini_batches is not None else []),
     ]
     if (run_dir / "config.json").exists():
         train = [*rs, "train", "tracker", "--resume", str(run_dir), "--iterations", "100000"]

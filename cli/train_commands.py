@@ -11,6 +11,9 @@ from typing import TYPE_CHECKING, Annotated, Literal
 
 import tyro
 
+# A plain dataclass module (no torch), so the CLI can take its defaults without slowing its start.
+from robostriker.skills.ppo_config import PPOConfig
+
 if TYPE_CHECKING:
     from robostriker.skills.tracking import TrackingRewardConfig
 
@@ -44,9 +47,9 @@ class TrainTracker:
     """Iterations between checkpoints."""
     init_noise_std: float = 0.5
     """Initial action standard deviation of the policy."""
-    mini_batches: int = 4
-    """PPO mini-batches per learning epoch (BeyondMimic's 4). With few environments, 1 keeps the adaptive
-    learning rate off its floor: each mini-batch of a 128-env rollout is small and noisy."""
+    mini_batches: int = PPOConfig.num_mini_batches
+    """PPO mini-batches per learning epoch (BeyondMimic's). At 128 environments, 1 keeps the adaptive
+    learning rate off its floor: faster early progress, but no closer tracking at the end (README)."""
     randomize: bool = True
     """Domain randomisation (friction, masses, gains, pushes)."""
     reward_sigma: tuple[str, ...] = ()
@@ -74,7 +77,6 @@ class TrainTracker:
         if self.library is None or self.version is None or self.out is None:
             raise InputError("train tracker: LIBRARY, --version and -o RUN are required (or --resume RUN)")
         from robostriker.skills.env import TrackingEnvConfig
-        from robostriker.skills.ppo_config import PPOConfig
         from robostriker.skills.randomization import DomainRandomizationConfig
         from robostriker.skills.train import TrainConfig, train
 
