@@ -22,10 +22,16 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 1
 
 TWO_WORD_COMMANDS = {("train", "tracker"), ("eval", "tracker"), ("export", "policy")}
+# First words that are no command on their own (``export`` is one: it writes clips).
+_GROUP_WORDS = {"train": "tracker", "eval": "tracker"}
 
 
 def _split_global_flags(argv: Sequence[str]) -> tuple[list[str], bool, int]:
-    """Strip ``--debug`` and ``-v``/``-q`` wherever they stand, so every subcommand accepts them."""
+    """Strip ``--debug`` and ``-v``/``-q`` wherever they stand, so every subcommand accepts them.
+
+    Raises:
+        InputError: ``train`` or ``eval`` without its second word.
+    """
     rest: list[str] = []
     debug = False
     verbosity = 0
@@ -42,19 +48,33 @@ def _split_global_flags(argv: Sequence[str]) -> tuple[list[str], bool, int]:
     # already takes a clip or library path, and a group with a single member is not a subcommand to tyro.
     if tuple(rest[:2]) in TWO_WORD_COMMANDS:
         rest = ["-".join(rest[:2]), *rest[2:]]
+    elif rest and rest[0] in _GROUP_WORDS:
+        # Without this, tyro answers a bare `train` with the whole top-level usage and no hint.
+        second = _GROUP_WORDS[rest[0]]
+        if rest[1:2] in (["-h"], ["--help"]):
+            return [f"{rest[0]}-{second}", *rest[1:]], debug, verbosity
+        got = repr(rest[1]) if len(rest) > 1 else "nothing"
+        raise InputError(f"{rest[0]}: expected `{rest[0]} {second}`, got {got} after {rest[0]!r}")
     return rest, debug, verbosity
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit status."""
-    args, debug, verbosity = _split_global_flags(sys.argv[1:] if argv is None else argv)
+    try:
+        args, debug, verbosity = _split_global_flags(sys.argv[1:] if argv is None else argv)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     level = logging.DEBUG if debug or verbosity > 1 else logging.INFO if verbosity == 1 else logging.WARNING
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     cmd = tyro.cli(
         commands.Command,
         args=args,
         prog="robostriker",
-        description="Humanoid motion data and skills for the Unitree G1.",
+        description=(
+            "Humanoid motion data and skills for the Unitree G1. The two-word commands `train tracker`, "
+            "`eval tracker` and `export policy` are listed below with a hyphen; both spellings work."
+        ),
         config=(tyro.conf.OmitSubcommandPrefixes, tyro.conf.OmitArgPrefixes),
     )
     try:

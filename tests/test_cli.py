@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from robostriker import data
+from robostriker.cli.main import EXIT_BAD_INPUT, main
 
 SAMPLE_BVH = data.path("samples", "boxing_sample.bvh")
 SAMPLE_MVNX = data.path("samples", "boxing_sample.mvnx")
@@ -120,3 +121,21 @@ def test_robot_export_writes_a_loadable_file(tmp_path: Path, fmt: str) -> None:
 
         model = pinocchio.buildModelFromUrdf(str(path), pinocchio.JointModelFreeFlyer())
         assert model.nv == 35
+
+
+@pytest.mark.parametrize(
+    ("argv", "got"), [(["train"], "nothing"), (["eval", "trackers", "RUN"], "'trackers'")]
+)
+def test_a_group_word_without_its_command_is_a_one_line_error(
+    argv: list[str], got: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(argv) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip()
+    assert err == f"error: {argv[0]}: expected `{argv[0]} tracker`, got {got} after '{argv[0]}'"
+
+
+def test_a_group_word_with_help_shows_its_command_help(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--help"])
+    assert exc.value.code == 0
+    assert "--envs" in capsys.readouterr().out
