@@ -11,6 +11,7 @@ Layout (every file is JSON or npz, so git, DVC, rsync or a dataset hub can carry
 A manifest entry records the clip's id (sha256), name, tags, split, duration, fps, frames, the name of
 the clip it mirrors, its provenance (source file and sha256, mapping config hash, robot model hash,
 toolkit version, command), its quality metrics from ``<stem>.report.json`` and its validation summary.
+The record classes and their canonical JSON are in :mod:`robostriker.retarget.library_records`.
 
 A release (``Library.release``) copies the working manifest into ``releases/<version>.json`` together
 with the date, a message, the clip ids and the sha256 of the frozen manifest's canonical bytes (the
@@ -36,20 +37,14 @@ Safety, and the choices behind it:
 from __future__ import annotations
 
 import builtins
-import dataclasses
 import json
 import logging
-import math
 import os
-import re
 import time
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from robostriker.mocap.errors import InputError
 from robostriker.retarget.clip import RobotClip, load_clip
@@ -62,170 +57,54 @@ from robostriker.retarget.library_lock import (
     sha256_file,
     writer_lock,
 )
+from robostriker.retarget.library_records import (
+    FORMAT_VERSION,
+    MANIFEST_FORMAT,
+    RELEASE_FORMAT,
+    SEMVER,
+    SPLITS,
+    Entry,
+    Release,
+    VerifyResult,
+    canonical,
+    check_names,
+    check_split,
+    check_tags,
+    describe,
+    entries_from,
+    manifest_object,
+    prepare_entry,
+    semver_key,
+)
 from robostriker.retarget.library_stats import DiffResult, StatsResult, compute_stats, diff_entries
 from robostriker.retarget.provenance import toolkit_version
 
 logger = logging.getLogger(__name__)
 
-MANIFEST_FORMAT = "robostriker-library"
-RELEASE_FORMAT = "robostriker-library-release"
-FORMAT_VERSION = 1
+# The records, the format constants and SPLITS live in library_records; they are re-exported here
+# because consumers (training, reports) import the library's types from the library.
+__all__ = [
+    "FORMAT_VERSION",
+    "MANIFEST_FORMAT",
+    "PAUSE_ENV",
+    "RELEASE_FORMAT",
+    "SPLITS",
+    "Entry",
+    "Library",
+    "Release",
+    "VerifyResult",
+    "init_library",
+    "open_library",
+]
+
 MANIFEST_NAME = "manifest.json"
 CLIPS_DIR = "clips"
 RELEASES_DIR = "releases"
-SPLITS = ("train", "val", "test")
-
-_SEMVER = re.compile(r"v(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)")
-_TAG = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
-# Report metrics that describe the machine that retargeted (timings, throughput), not the clip; they
-# would make the same clip look changed between two runs.
-_MACHINE_METRIC = re.compile(r"(_time_s|_per_s)$")
 
 PAUSE_ENV = "ROBOSTRIKER_LIBRARY_PAUSE"
 """Test hook: ``STAGE:SECONDS`` makes a writer announce ``STAGE`` on stderr and sleep there, so a test
 can kill it at that point. Stages: ``clips-stored`` (clip files durable, manifest not yet written),
 ``manifest-temp`` and ``release-temp`` (the new file durable under its temp name, not yet renamed)."""
-
-
-@dataclass(frozen=True)
-class Entry:
-    """One clip of a manifest.
-
-    Attributes:
-        name: Unique within a manifest (the clip file's stem when added).
-        id: sha256 of the clip file's bytes (hex); the file is ``clips/<id>.npz``.
-        tags: Sorted labels, e.g. ``("move", "strike")``; ``move+strike`` is a tag of its own.
-        split: ``train``, ``val`` or ``test``.
-        duration_s: Time from the first to the last frame [s].
-        fps: Frame rate [Hz].
-        frames: Number of frames.
-        mirror_of: Name of the clip this one mirrors (from the provenance), or None.
-        provenance: Source path and sha256, mapping config sha256, robot name and model hash, toolkit
-            version and command line.
-        metrics: Quality metrics from the retarget report (timings left out); empty without a report.
-        validation: ``{"passed": bool, **summary}`` from ``robostriker.retarget.validate``, or None
-            where the clip was added without validation.
-    """
-
-    name: str
-    id: str
-    tags: tuple[str, ...] = ()
-    split: str = "train"
-    duration_s: float = 0.0
-    fps: float = 0.0
-    frames: int = 0
-    mirror_of: str | None = None
-    provenance: dict[str, Any] = field(default_factory=dict)
-    metrics: dict[str, Any] = field(default_factory=dict)
-    validation: dict[str, Any] | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        """The manifest record (the name is its key, so it is left out)."""
-        d = dataclasses.asdict(self)
-        del d["name"]
-        d["tags"] = builtins.list(self.tags)
-        return d
-
-    @classmethod
-    def from_dict(cls, name: str, d: Mapping[str, Any], *, path: Path) -> Entry:
-        try:
-            return cls(
-                name=name,
-                id=str(d["id"]),
-                tags=tuple(str(t) for t in d["tags"]),
-                split=str(d["split"]),
-                duration_s=float(d["duration_s"]),
-                fps=float(d["fps"]),
-                frames=int(d["frames"]),
-                mirror_of=None if d.get("mirror_of") is None else str(d["mirror_of"]),
-                provenance=dict(d.get("provenance") or {}),
-                metrics=dict(d.get("metrics") or {}),
-                validation=None if d.get("validation") is None else dict(d["validation"]),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise InputError(
-                f"malformed clip entry: {type(exc).__name__}: {exc}", path=path, where=name
-            ) from None
-
-
-@dataclass(frozen=True)
-class Release:
-    """A frozen manifest (``releases/<version>.json``).
-
-    Attributes:
-        version: ``vMAJOR.MINOR.PATCH``.
-        date: UTC time of the release, ISO 8601.
-        message: What changed, in the releaser's words.
-        clip_ids: Sorted unique ids of the frozen clips.
-        manifest_sha256: sha256 of the frozen manifest's canonical bytes.
-        toolkit_version: The robostriker version that made the release.
-        entries: The frozen clips, sorted by name.
-    """
-
-    version: str
-    date: str
-    message: str
-    clip_ids: tuple[str, ...]
-    manifest_sha256: str
-    toolkit_version: str
-    entries: tuple[Entry, ...]
-
-    @property
-    def duration_s(self) -> float:
-        return sum(e.duration_s for e in self.entries)
-
-    def to_dict(self) -> dict[str, Any]:
-        """A summary for ``library log --json`` (clip ids, not the whole manifest)."""
-        return {
-            "version": self.version,
-            "date": self.date,
-            "message": self.message,
-            "clips": len(self.entries),
-            "duration_s": self.duration_s,
-            "manifest_sha256": self.manifest_sha256,
-            "toolkit_version": self.toolkit_version,
-            "clip_ids": builtins.list(self.clip_ids),
-        }
-
-
-@dataclass(frozen=True)
-class VerifyResult:
-    """What ``Library.verify`` found.
-
-    Attributes:
-        checked: Clip files rehashed.
-        missing: Referenced clip files that do not exist (paths relative to the library).
-        corrupt: Referenced clip files whose bytes no longer hash to their name.
-        unknown: Files in ``clips/`` or ``releases/`` that nothing references, and stray temp files
-            (harmless leftovers of an interrupted writer; ``gc`` deletes them).
-        unreadable: The manifest or release files that cannot be read or whose digest does not match.
-        problems: One line per problem: the missing and corrupt files with the clips and versions that
-            reference them, unreadable manifests and releases, release digest mismatches.
-        strict: Whether unknown files count as problems.
-    """
-
-    checked: int
-    missing: tuple[str, ...]
-    corrupt: tuple[str, ...]
-    unknown: tuple[str, ...]
-    unreadable: tuple[str, ...]
-    problems: tuple[str, ...]
-    strict: bool = False
-
-    @property
-    def ok(self) -> bool:
-        return not self.problems and not (self.strict and self.unknown)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "ok": self.ok,
-            "checked": self.checked,
-            "missing": builtins.list(self.missing),
-            "corrupt": builtins.list(self.corrupt),
-            "unknown": builtins.list(self.unknown),
-            "unreadable": builtins.list(self.unreadable),
-            "problems": builtins.list(self.problems),
-        }
 
 
 class Library:
@@ -272,8 +151,8 @@ class Library:
         """Release versions, oldest first (semver order)."""
         if not self.releases_dir.is_dir():
             return []
-        names = [p.stem for p in self.releases_dir.glob("*.json") if _SEMVER.fullmatch(p.stem)]
-        return sorted(names, key=_semver_key)
+        names = [p.stem for p in self.releases_dir.glob("*.json") if SEMVER.fullmatch(p.stem)]
+        return sorted(names, key=semver_key)
 
     def release_info(self, version: str) -> Release:
         """Read a release, checking its digest (InputError if it was edited or does not exist)."""
@@ -322,13 +201,13 @@ class Library:
         selected = builtins.list(entries.values())
         if names is not None:
             wanted = builtins.list(dict.fromkeys(names))
-            _check_names(wanted, entries, path=self.root, version=version)
+            check_names(wanted, entries, path=self.root, version=version)
             selected = [entries[n] for n in sorted(wanted)]
         if tags is not None:
-            tag_set = set(_check_tags(tags))
+            tag_set = set(check_tags(tags))
             selected = [e for e in selected if tag_set.intersection(e.tags)]
         if split is not None:
-            split = _check_split(split)
+            split = check_split(split)
             selected = [e for e in selected if e.split == split]
         out = [(e, self.clip_path(e.id)) for e in selected]
         if check:
@@ -358,7 +237,7 @@ class Library:
         unknown: builtins.list[str] = []
         release_files = sorted(self.releases_dir.iterdir()) if self.releases_dir.is_dir() else []
         for path in release_files:
-            if path.suffix != ".json" or not _SEMVER.fullmatch(path.stem):
+            if path.suffix != ".json" or not SEMVER.fullmatch(path.stem):
                 unknown.append(f"{RELEASES_DIR}/{path.name}")
                 continue
             try:
@@ -438,7 +317,7 @@ class Library:
             InputError: A file is not a clip, two files share a stem, or a name is taken (without
                 ``replace``).
         """
-        tag_t, split = _check_tags(tags), _check_split(split)
+        tag_t, split = check_tags(tags), check_split(split)
         sources = [Path(p) for p in paths]
         if not sources:
             raise ValueError("paths: expected at least one clip file, got none")
@@ -449,7 +328,7 @@ class Library:
             raise InputError(f"clip names come from file stems, and these collide: {dups}", path=self.root)
         # Loading and validating can be slow, so it happens before taking the lock; the bytes are hashed
         # again when stored, which catches a file that changes in between.
-        prepared = [_prepare(p, tags=tag_t, split=split, validate=validate) for p in sources]
+        prepared = [prepare_entry(p, tags=tag_t, split=split, validate=validate) for p in sources]
 
         with self._writing():
             clips = self._read_manifest()
@@ -464,8 +343,8 @@ class Library:
                     status[new.name] = "replaced"
                 else:
                     raise InputError(
-                        f"clip {new.name!r} is already in the library with {_describe(old)}, this file has "
-                        f"{_describe(new)}; pass replace=True (--replace) to replace it, or rename the file",
+                        f"clip {new.name!r} is already in the library with {describe(old)}, this file has "
+                        f"{describe(new)}; pass replace=True (--replace) to replace it, or rename the file",
                         path=src,
                     )
             # Unchanged clips are stored too: that is a rehash of an intact file, and it restores a
@@ -490,7 +369,7 @@ class Library:
             raise ValueError("names: expected at least one clip name, got none")
         with self._writing():
             clips = self._read_manifest()
-            _check_names(wanted, clips, path=self.root, version=None)
+            check_names(wanted, clips, path=self.root, version=None)
             removed = [clips.pop(n) for n in wanted]
             self._write_manifest(clips)
             self._delete_unreferenced({e.id for e in removed}, clips)
@@ -515,7 +394,7 @@ class Library:
             clips = self._read_manifest()
             for e in clips.values():
                 self._check_clip_file(e, self.clip_path(e.id), None)
-            manifest = _manifest_object(clips)
+            manifest = manifest_object(clips)
             release = {
                 "format": RELEASE_FORMAT,
                 "format_version": FORMAT_VERSION,
@@ -524,14 +403,14 @@ class Library:
                 "message": message.strip(),
                 "toolkit_version": toolkit_version(),
                 "clip_ids": sorted({e.id for e in clips.values()}),
-                "manifest_sha256": sha256_bytes(_canonical(manifest)),
+                "manifest_sha256": sha256_bytes(canonical(manifest)),
                 "manifest": manifest,
             }
             self.releases_dir.mkdir(exist_ok=True)
             try:
                 atomic_write(
                     path,
-                    _canonical(release),
+                    canonical(release),
                     exclusive=True,
                     mode=0o444,
                     before_commit=lambda: _pause("release-temp"),
@@ -571,7 +450,7 @@ class Library:
         return writer_lock(self.root)
 
     def _check_version(self, version: str) -> None:
-        if not isinstance(version, str) or not _SEMVER.fullmatch(version):
+        if not isinstance(version, str) or not SEMVER.fullmatch(version):
             raise InputError(f"version {version!r}: expected a semantic version like v1.2.3", path=self.root)
 
     def _read_manifest(self) -> dict[str, Entry]:
@@ -581,25 +460,25 @@ class Library:
             raise _not_a_library(self.root) from None
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise InputError(f"cannot read the manifest: {exc}", path=self.manifest_path) from None
-        return _entries_from(obj, MANIFEST_FORMAT, path=self.manifest_path)
+        return entries_from(obj, MANIFEST_FORMAT, path=self.manifest_path)
 
     def _write_manifest(self, clips: Mapping[str, Entry]) -> None:
         atomic_write(
             self.manifest_path,
-            _canonical(_manifest_object(clips)),
+            canonical(manifest_object(clips)),
             before_commit=lambda: _pause("manifest-temp"),
         )
 
     def _read_release(self, path: Path) -> Release:
         try:
             obj = json.loads(path.read_text(encoding="utf-8"))
-            entries = _entries_from(obj["manifest"], MANIFEST_FORMAT, path=path)
+            entries = entries_from(obj["manifest"], MANIFEST_FORMAT, path=path)
             if obj.get("format") != RELEASE_FORMAT or obj.get("version") != path.stem:
                 raise InputError(
                     f"not a release (expected format {RELEASE_FORMAT!r} and version {path.stem})",
                     path=path,
                 )
-            digest = sha256_bytes(_canonical(obj["manifest"]))
+            digest = sha256_bytes(canonical(obj["manifest"]))
             if digest != obj["manifest_sha256"]:
                 raise InputError(
                     f"the frozen manifest hashes to {digest[:12]}…, the release recorded "
@@ -706,7 +585,7 @@ def init_library(root: str | os.PathLike[str]) -> Library:
         (root / RELEASES_DIR).mkdir()
         atomic_write(root / ".gitignore", f"{LOCK_NAME}\n*{TEMP_SUFFIX}\n".encode())
         # The manifest goes last: its presence is what makes the folder a library.
-        atomic_write(root / MANIFEST_NAME, _canonical(_manifest_object({})))
+        atomic_write(root / MANIFEST_NAME, canonical(manifest_object({})))
     logger.info("created a motion library in %s", root)
     return Library(root)
 
@@ -731,165 +610,11 @@ def _not_a_library(root: Path) -> InputError:
     )
 
 
-def _canonical(obj: Any) -> bytes:
-    """The one serialisation of manifests and releases: sorted keys, two-space indent, final newline."""
-    return (json.dumps(obj, indent=2, sort_keys=True, ensure_ascii=False, allow_nan=False) + "\n").encode(
-        "utf-8"
-    )
-
-
-def _manifest_object(clips: Mapping[str, Entry]) -> dict[str, Any]:
-    return {
-        "format": MANIFEST_FORMAT,
-        "format_version": FORMAT_VERSION,
-        "clips": {name: clips[name].to_dict() for name in sorted(clips)},
-    }
-
-
-def _entries_from(obj: Any, fmt: str, *, path: Path) -> dict[str, Entry]:
-    if not isinstance(obj, dict) or obj.get("format") != fmt or not isinstance(obj.get("clips"), dict):
-        raise InputError(
-            f"not a motion library manifest (expected a JSON object with format {fmt!r} and clips)", path=path
-        )
-    if obj.get("format_version") != FORMAT_VERSION:
-        raise InputError(
-            f"format_version {obj.get('format_version')!r}: this toolkit reads version {FORMAT_VERSION}",
-            path=path,
-        )
-    return {name: Entry.from_dict(name, obj["clips"][name], path=path) for name in sorted(obj["clips"])}
-
-
 def _now() -> str:
     # SOURCE_DATE_EPOCH (the reproducible-builds convention) pins the date, for byte-identical releases.
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
     stamp = datetime.fromtimestamp(int(epoch), UTC) if epoch else datetime.now(UTC)
     return stamp.isoformat(timespec="seconds").replace("+00:00", "Z")
-
-
-def _semver_key(version: str) -> tuple[int, ...]:
-    m = _SEMVER.fullmatch(version)
-    assert m is not None
-    return tuple(int(g) for g in m.groups())
-
-
-def _check_tags(tags: Iterable[str]) -> tuple[str, ...]:
-    if isinstance(tags, str):
-        raise ValueError(f"tags: expected a collection of tags, got the string {tags!r}")
-    out = tuple(sorted(set(tags)))
-    for t in out:
-        if not _TAG.fullmatch(t):
-            raise InputError(
-                f"tag {t!r}: expected letters, digits and _ . + - (e.g. move+strike)", where="--tag"
-            )
-    return out
-
-
-def _check_split(split: str) -> str:
-    if split not in SPLITS:
-        raise InputError(f"split {split!r}: expected one of {', '.join(SPLITS)}", where="--split")
-    return split
-
-
-def _check_names(
-    names: Sequence[str], known: Mapping[str, Entry], *, path: Path, version: str | None
-) -> None:
-    if unknown := [n for n in names if n not in known]:
-        valid = sorted(known)
-        shown = ", ".join(valid[:20]) + (f" and {len(valid) - 20} more" if len(valid) > 20 else "")
-        raise InputError(
-            f"no clip {', '.join(map(repr, unknown))} in {version or 'the working state'} "
-            f"(clips: {shown or 'none'})",
-            path=path,
-        )
-
-
-def _describe(e: Entry) -> str:
-    return f"id {e.id[:12]}…, tags [{', '.join(e.tags)}], split {e.split}"
-
-
-def _prepare(path: Path, *, tags: tuple[str, ...], split: str, validate: bool) -> Entry:
-    """The manifest entry for a clip file (read, hashed and validated; nothing written)."""
-    if path.suffix != ".npz" or not path.is_file():
-        raise InputError("expected a robot clip file (.npz, written by `robostriker retarget`)", path=path)
-    clip_id = sha256_file(path)
-    clip = load_clip(path)
-    prov = clip.provenance
-
-    def get(*keys: str) -> Any:
-        node: Any = prov
-        for k in keys:
-            node = node.get(k) if isinstance(node, dict) else None
-        return node
-
-    return Entry(
-        name=path.stem,
-        id=clip_id,
-        tags=tags,
-        split=split,
-        duration_s=float(clip.duration),
-        fps=float(clip.fps),
-        frames=clip.num_frames,
-        mirror_of=get("mirror_of"),
-        provenance=_jsonable(
-            {
-                "source": get("source", "path"),
-                "source_sha256": get("source", "sha256"),
-                "mapping_config_sha256": get("mapping_config", "sha256"),
-                "robot": get("robot", "name"),
-                "robot_model_hash": get("robot", "model_hash"),
-                "toolkit_version": get("toolkit", "version"),
-                "command": get("command"),
-            }
-        ),
-        metrics=_report_metrics(path, clip),
-        validation=_validation_summary(clip) if validate else None,
-    )
-
-
-def _report_metrics(path: Path, clip: RobotClip) -> dict[str, Any]:
-    """The metrics of ``<stem>.report.json`` beside the clip, if that report was written with it."""
-    report_path = path.with_name(f"{path.stem}.report.json")
-    if not report_path.is_file():
-        return {}
-    try:
-        report = json.loads(report_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        logger.warning("%s: unreadable report, metrics left out: %s", report_path, exc)
-        return {}
-    if not isinstance(report, dict) or report.get("provenance") != clip.provenance:
-        logger.warning(
-            "%s: report does not belong to %s (other provenance), metrics left out", report_path, path.name
-        )
-        return {}
-    metrics = report.get("metrics") or {}
-    return _jsonable({k: v for k, v in sorted(metrics.items()) if not _MACHINE_METRIC.search(k)})
-
-
-def _validation_summary(clip: RobotClip) -> dict[str, Any] | None:
-    """``{"passed": bool, **summary}`` from the validation checks, or None where they are not installed."""
-    try:
-        from robostriker.retarget.validate import validate_clip
-    except ImportError as exc:
-        if getattr(exc, "name", None) != "robostriker.retarget.validate":
-            logger.warning("validation unavailable, summary left out: %s", exc)
-        return None
-    report = validate_clip(clip)
-    return _jsonable({"passed": bool(report.passed), **report.summary()})
-
-
-def _jsonable(obj: Any) -> Any:
-    """Plain JSON values: numpy scalars and arrays become numbers and lists, NaN and inf become None."""
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, np.ndarray)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
 
 
 def _pause(stage: str) -> None:

@@ -9,12 +9,10 @@ import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from robostriker.mocap.atomic import atomic_write
-
-if TYPE_CHECKING:
-    from robostriker.retarget.library import Entry, Release
+from robostriker.retarget.library_records import SPLITS, Entry, Release
 
 UNTAGGED = "(untagged)"
 
@@ -71,8 +69,6 @@ class StatsResult:
 
 def compute_stats(entries: Iterable[Entry], *, version: str | None = None) -> StatsResult:
     """Tally ``entries`` per tag and per split."""
-    from robostriker.retarget.library import SPLITS
-
     total = GroupStats()
     by_tag: dict[str, GroupStats] = {}
     by_split = {s: GroupStats() for s in SPLITS}

@@ -106,7 +106,7 @@ class TorqueSeries:
 
 def torque_series(clip: RobotClip) -> TorqueSeries:
     """Inverse dynamics of ``clip`` with the settings the library's validation uses."""
-    # The library validates with the default thresholds (library._validation_summary), so the plot
+    # The library validates with the default thresholds (library_records._validation_summary), so the plot
     # uses the same contact model and limit as the torque column of the index.
     from robostriker.retarget.validate import TorqueConfig
 
