@@ -37,9 +37,10 @@ from numpy.typing import NDArray
 
 from robostriker.data import path as data_path
 from robostriker.mocap import rotations as rot
-from robostriker.mocap.bvh import write_bvh
+from robostriker.mocap.bvh_write import write_bvh
 from robostriker.mocap.motion import FloatArray, Motion, MotionMeta, Skeleton, forward_kinematics
-from robostriker.mocap.mvnx import DEFAULT_CONTACT_LABELS, write_mvnx
+from robostriker.mocap.mvnx import DEFAULT_CONTACT_LABELS
+from robostriker.mocap.mvnx_write import write_mvnx
 
 __all__ = [
     "DURATION",

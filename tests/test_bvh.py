@@ -13,7 +13,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from robostriker.mocap import rotations as rot
-from robostriker.mocap.bvh import _euler_to_quat, parse_bvh, read_bvh, write_bvh
+from robostriker.mocap.bvh import _euler_to_quat, parse_bvh, read_bvh
+from robostriker.mocap.bvh_write import write_bvh
 from robostriker.mocap.errors import InputError
 from robostriker.mocap.motion import Motion, MotionMeta, Skeleton
 

@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 from robostriker.mocap import rotations as rot
 from robostriker.mocap.errors import InputError
 from robostriker.mocap.motion import Motion, MotionMeta, Skeleton
-from robostriker.mocap.mvnx import END_SITE_POINTS, read_mvnx, write_mvnx
+from robostriker.mocap.mvnx import END_SITE_POINTS, read_mvnx
+from robostriker.mocap.mvnx_write import write_mvnx
 
 V4 = ("mvnx", "xsens_mvnx_v4_60hz.mvnx")
 V3 = ("mvnx", "xsens_mvnx_v3_240hz.mvnx")

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from robostriker import data
-from robostriker.mocap.bvh import read_bvh, write_bvh
+from robostriker.mocap.bvh import read_bvh
+from robostriker.mocap.bvh_write import write_bvh
 from robostriker.mocap.ops import trim
 from robostriker.retarget.run import RetargetOptions, run_batch
 
