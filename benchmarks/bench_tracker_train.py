@@ -15,7 +15,7 @@ and ``RUN/learning_curve.png``.
 Usage::
 
     python benchmarks/bench_tracker_train.py [--clip PATH] [--out DIR] [--minutes 105] [--envs 128]
-        [--reward-sigma root_pos=0.1] [--mini-batches 1]
+        [--reward-sigma root_pos=0.1] [--mini-batches 1] [--torch-threads 2]
 """
 
 from __future__ import annotations
@@ -54,6 +54,13 @@ def main() -> int:
         default=None,
         help="PPO mini-batches per epoch passed to train tracker (default: the toolkit's, 4)",
     )
+    parser.add_argument(
+        "--torch-threads",
+        type=int,
+        default=None,
+        help="threads of the network updates passed to train tracker (default: the toolkit's, 1); "
+        "2 is faster only while nothing else runs on the two cores",
+    )
     args = parser.parse_args()
     if not args.clip.is_file():
         print(f"skipped: {args.clip} is absent (the dev clips live in ../shared/mocap)")
@@ -88,6 +95,7 @@ def main() -> int:
         "--no-randomize",
         *(["--reward-sigma", *args.reward_sigma] if args.reward_sigma else []),
         *(["--mini-batches", str(args.mini_batches)] if args.mini_batches is not None else []),
+        *(["--torch-threads", str(args.torch_threads)] if args.torch_threads is not None else []),
     ]
     if (run_dir / "config.json").exists():
         train = [*rs, "train", "tracker", "--resume", str(run_dir), "--iterations", "100000"]

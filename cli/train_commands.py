@@ -50,6 +50,9 @@ class TrainTracker:
     mini_batches: int = PPOConfig.num_mini_batches
     """PPO mini-batches per learning epoch (BeyondMimic's). At 128 environments, 1 keeps the adaptive
     learning rate off its floor: faster early progress, but no closer tracking at the end (README)."""
+    hidden_dims: tuple[int, ...] = PPOConfig.hidden_dims
+    """Hidden layer sizes of the actor and of the critic (BeyondMimic's). On a slow CPU most of an
+    iteration is the network update, whose cost grows with these sizes."""
     randomize: bool = True
     """Domain randomisation (friction, masses, gains, pushes)."""
     reward_sigma: tuple[str, ...] = ()
@@ -95,7 +98,11 @@ class TrainTracker:
                 randomization=DomainRandomizationConfig(enabled=self.randomize),
                 reward=_reward_config(self.reward_sigma),
             ),
-            ppo=PPOConfig(init_noise_std=self.init_noise_std, num_mini_batches=self.mini_batches),
+            ppo=PPOConfig(
+                init_noise_std=self.init_noise_std,
+                num_mini_batches=self.mini_batches,
+                hidden_dims=self.hidden_dims,
+            ),
         )
         last = train(cfg, self.out, on_iteration=_progress())
         sys.stdout.write(f"{last}\n")
@@ -124,12 +131,14 @@ def _reward_config(pairs: tuple[str, ...]) -> TrackingRewardConfig:
 
 
 def _progress() -> Callable[[dict[str, object]], None]:
-    """A progress printer: one line per iteration on stderr (iteration, steps/s, reward, length, success)."""
+    """A progress printer: one line per iteration on stderr (iteration, collection steps/s, seconds per
+    iteration, reward, length, success)."""
 
     def show(row: dict[str, object]) -> None:
         sys.stderr.write(
-            f"it {row['iteration']:>5}  {row['steps_per_s']:7.0f} steps/s  reward {row['mean_reward']:6.3f}  "
-            f"ep len {row['episode_length']:6.1f}  success {row['success']:.2f}\n"
+            f"it {row['iteration']:>5}  {row['steps_per_s']:7.0f} steps/s  {row['iteration_s']:5.1f} s/it  "
+            f"reward {row['mean_reward']:6.3f}  ep len {row['episode_length']:6.1f}  "
+            f"success {row['success']:.2f}\n"
         )
 
     return show

@@ -361,6 +361,7 @@ def launch_from_cli(cmd: TrainTracker) -> int:
         "init_noise_std": "its task starts from a std of 1.0",
         "mini_batches": "pass mjlab's --agent.algorithm.num-mini-batches through ROBOSTRIKER_MJLAB_ARGS",
         "reward_sigma": "its task's reward is mjlab's own",
+        "hidden_dims": "its task's networks are mjlab's own",
     }
     for field, why in unsupported.items():
         if getattr(cmd, field) != defaults[field].default:

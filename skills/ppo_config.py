@@ -59,6 +59,10 @@ class PPOConfig:
                 "num_steps_per_env, num_learning_epochs, num_mini_batches: expected positive counts, got "
                 f"{self.num_steps_per_env}, {self.num_learning_epochs}, {self.num_mini_batches}"
             )
+        if not self.hidden_dims or any(int(n) != n or n < 1 for n in self.hidden_dims):
+            raise ValueError(
+                f"hidden_dims: expected one or more positive layer sizes, got {self.hidden_dims}"
+            )
 
 
 def runner_dict(cfg: PPOConfig) -> dict[str, Any]:

@@ -96,6 +96,7 @@ METRIC_COLUMNS = (
     "iteration",
     "env_steps",
     "steps_per_s",
+    "iteration_s",
     "mean_reward",
     "tracking_reward",
     "episode_tracking_reward",
@@ -251,16 +252,23 @@ def load_checkpoint(path: Path, env: TrackingEnv | None, alg: PPO) -> int:
     return int(payload["iteration"])
 
 
-def _truncate_metrics(path: Path, last_iteration: int) -> None:
-    """Drop rows after ``last_iteration`` (written by a killed run after its last checkpoint)."""
+def _truncate_metrics(path: Path, last_iteration: int) -> tuple[str, ...]:
+    """Drop rows after ``last_iteration`` (written by a killed run after its last checkpoint).
+
+    Returns:
+        The file's columns, which new rows must follow: a run begun by an older toolkit keeps its own.
+    """
     if not path.exists():
-        return
+        with open(path, "w", newline="") as f:
+            csv.writer(f, lineterminator="\n").writerow(METRIC_COLUMNS)
+        return METRIC_COLUMNS
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
     keep = [rows[0]] + [r for r in rows[1:] if r and r[0].isdigit() and int(r[0]) <= last_iteration]
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows(keep)
     atomic_write(path, buf.getvalue())
+    return tuple(rows[0])
 
 
 def train(
@@ -301,9 +309,10 @@ def train(
             )
     env, alg = build(cfg)
     start = 0
+    columns: tuple[str, ...] = METRIC_COLUMNS
     if resume:
         start = load_checkpoint(found[-1][1], env, alg)
-        _truncate_metrics(run / METRICS_FILE, start)
+        columns = _truncate_metrics(run / METRICS_FILE, start)
         logger.info("resuming %s at iteration %d", run, start)
     else:
         import json
@@ -330,7 +339,7 @@ def train(
         for it in range(start + 1, cfg.iterations + 1):
             row = _iteration(env, alg, obs_holder := [obs], steps=steps, it=it)
             obs = obs_holder[0]
-            _write_row(run / METRICS_FILE, row)
+            _write_row(run / METRICS_FILE, row, columns)
             for key in (
                 "mean_reward",
                 "tracking_reward",
@@ -343,6 +352,7 @@ def train(
                 "learning_rate",
                 "action_std",
                 "steps_per_s",
+                "iteration_s",
             ):
                 value = row[key]
                 if isinstance(value, float) and math.isfinite(value):
@@ -403,14 +413,16 @@ def _iteration(env: TrackingEnv, alg: PPO, obs_holder: list[Any], *, steps: int,
         "learning_rate": float(alg.learning_rate),
         "action_std": float(alg.get_policy().output_std.detach().mean()),
         "policy_hash": policy_hash(alg),
+        # The whole iteration's wall time: on a CPU the update often costs more than the collection
+        # that steps_per_s measures.
+        "iteration_s": time.perf_counter() - t0,
     }
 
 
-def _write_row(path: Path, row: dict[str, Any]) -> None:
+def _write_row(path: Path, row: dict[str, Any], columns: Sequence[str] = METRIC_COLUMNS) -> None:
+    values = [f"{v:.6g}" if isinstance(v, float) else v for v in (row.get(k, "") for k in columns)]
     with open(path, "a", newline="") as f:
-        csv.writer(f, lineterminator="\n").writerow(
-            [f"{row[k]:.6g}" if isinstance(row[k], float) else row[k] for k in METRIC_COLUMNS]
-        )
+        csv.writer(f, lineterminator="\n").writerow(values)
         f.flush()
         os.fsync(f.fileno())
 

@@ -313,6 +313,8 @@ def test_a_run_launches_mjlab_and_resumes_from_its_newest_checkpoint(
         ml.launch_from_cli(dataclasses.replace(cmd, mini_batches=1, out=tmp_path / "batches"))
     with pytest.raises(InputError, match="--reward-sigma: not supported by --backend mjlab"):
         ml.launch_from_cli(dataclasses.replace(cmd, reward_sigma=("root_pos=0.1",), out=tmp_path / "sigma"))
+    with pytest.raises(InputError, match="--hidden-dims: not supported by --backend mjlab"):
+        ml.launch_from_cli(dataclasses.replace(cmd, hidden_dims=(64,), out=tmp_path / "dims"))
 
     # Resuming to 25 iterations in all runs the 15 missing ones from the newest checkpoint.
     resume = TrainTracker(resume=run, iterations=25, backend="mjlab")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import os
 import signal
@@ -102,6 +103,26 @@ def test_new_run_refuses_to_overwrite_and_resume_needs_a_checkpoint(library: Pat
         train(None, tmp_path, resume=True)
 
 
+def test_a_run_with_older_metric_columns_resumes_in_its_own_columns(library: Path, tmp_path: Path) -> None:
+    """A run whose metrics.csv predates a column keeps its header on resume, and every row fits it."""
+
+    run = tmp_path / "run"
+    train(small_config(library, iterations=2, envs=4, save_every=2), run)
+    rows = read_metrics(run)
+    assert all(float(r["iteration_s"]) > 0.0 for r in rows)
+    old_columns = [c for c in rows[0] if c != "iteration_s"]
+    with open(run / "metrics.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, old_columns, extrasaction="ignore", lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    train(None, run, resume=True, iterations=3)
+    with open(run / "metrics.csv", newline="") as f:
+        table = list(csv.reader(f))
+    assert table[0] == old_columns
+    assert [len(r) for r in table] == [len(old_columns)] * 4
+    assert [r[0] for r in table[1:]] == ["1", "2", "3"]
+
+
 def test_cli_refuses_unknown_release_or_clip_in_one_line(library: Path, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     assert main(["train", "tracker", str(library), "--version", "v9.9.9", "-o", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip()
@@ -127,7 +148,7 @@ def test_cli_refuses_unknown_release_or_clip_in_one_line(library: Path, tmp_path
     assert not (tmp_path / "r").exists()
 
 
-def test_cli_reward_sigma_and_mini_batches_reach_the_saved_config_and_its_resume(
+def test_cli_ppo_and_reward_options_reach_the_saved_config_and_its_resume(
     library: Path, tmp_path: Path, capsys
 ) -> None:  # type: ignore[no-untyped-def]
     run = tmp_path / "r"
@@ -140,12 +161,14 @@ def test_cli_reward_sigma_and_mini_batches_reach_the_saved_config_and_its_resume
     assert not run.exists()
     assert main([*base, "-o", str(run), "--mini-batches", "0"]) == 2
     assert "num_mini_batches" in capsys.readouterr().err
+    assert main([*base, "-o", str(run), "--hidden-dims", "64", "0"]) == 2
+    assert "hidden_dims" in capsys.readouterr().err
     assert not run.exists()
-    tuned = ["--reward-sigma", "root_pos=0.1", "--mini-batches", "1"]
+    tuned = ["--reward-sigma", "root_pos=0.1", "--mini-batches", "1", "--hidden-dims", "64", "32"]
     assert main([*base, "-o", str(run), "--iterations", "1", *tuned]) == 0
     cfg = read_config(run)
     assert cfg.env.reward.root_pos.sigma == 0.1 and cfg.env.reward.body_pos.sigma == 0.3
-    assert cfg.ppo.num_mini_batches == 1
+    assert cfg.ppo.num_mini_batches == 1 and cfg.ppo.hidden_dims == (64, 32)
     assert main(["train", "tracker", "--resume", str(run), "--iterations", "2"]) == 0
     assert read_config(run).env.reward.root_pos.sigma == 0.1
     assert read_config(run).ppo.num_mini_batches == 1
