@@ -17,8 +17,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from robostriker.mocap import rotations as rot
 from robostriker.mocap.atomic import atomic_path
-from robostriker.mocap.motion import FloatArray, Motion, Skeleton
+from robostriker.mocap.motion import FloatArray, Motion
 from robostriker.mocap.mvnx import DEFAULT_CONTACT_LABELS, NAMESPACE
+from robostriker.mocap.normalize import rest_positions
 
 __all__ = ["write_mvnx"]
 
@@ -231,7 +232,7 @@ def _calibration_to_write(
     if calibration is None:
         # The rest pose is the only pose a Motion knows; it stands in for both calibration frames,
         # with the lowest joint on the floor (z = 0).
-        rest_pos = _rest_positions(motion.skeleton)
+        rest_pos = rest_positions(motion.skeleton)
         pos = rest_pos[seg] - np.array([0.0, 0.0, rest_pos[:, 2].min()])
         quat = rot.identity(n_seg)
         return {"identity": (pos, quat), "tpose": (pos.copy(), quat.copy())}
@@ -253,14 +254,6 @@ def _fits(pose: object, n_seg: int) -> bool:
     if not (isinstance(pose, Mapping) and "pos" in pose and "quat" in pose):
         return False
     return np.shape(pose["pos"]) == (n_seg, 3) and np.shape(pose["quat"]) == (n_seg, 4)
-
-
-def _rest_positions(skeleton: Skeleton) -> FloatArray:
-    """World positions (J, 3) of the skeleton with every rotation identity [m]."""
-    pos = np.zeros((skeleton.num_joints, 3))
-    for j, p in enumerate(skeleton.parents):
-        pos[j] = skeleton.offsets[j] if p < 0 else pos[p] + skeleton.offsets[j]
-    return pos
 
 
 def _times_to_write(motion: Motion, rate: float, n_frames: int) -> FloatArray:
