@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from robostriker import data
-from robostriker.mocap.bvh import read_bvh, write_bvh
+from robostriker.mocap.bvh import read_bvh
+from robostriker.mocap.bvh_write import write_bvh
 from robostriker.mocap.ops import trim
 from robostriker.retarget import g1_constants, g1_model
 from robostriker.retarget.clip import load_clip
