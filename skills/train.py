@@ -259,8 +259,7 @@ def _truncate_metrics(path: Path, last_iteration: int) -> tuple[str, ...]:
         The file's columns, which new rows must follow: a run begun by an older toolkit keeps its own.
     """
     if not path.exists():
-        with open(path, "w", newline="") as f:
-            csv.writer(f, lineterminator="\n").writerow(METRIC_COLUMNS)
+        _start_metrics(path)
         return METRIC_COLUMNS
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
@@ -325,8 +324,7 @@ def train(
         }
         config["observations"] = env.layout.as_dict()
         atomic_write(run / CONFIG_FILE, json.dumps(config, indent=2, sort_keys=True) + "\n")
-        with open(run / METRICS_FILE, "w", newline="") as f:
-            csv.writer(f, lineterminator="\n").writerow(METRIC_COLUMNS)
+        _start_metrics(run / METRICS_FILE)
 
     from torch.utils.tensorboard import SummaryWriter
 
@@ -419,7 +417,13 @@ def _iteration(env: TrackingEnv, alg: PPO, obs_holder: list[Any], *, steps: int,
     }
 
 
-def _write_row(path: Path, row: dict[str, Any], columns: Sequence[str] = METRIC_COLUMNS) -> None:
+def _start_metrics(path: Path) -> None:
+    """A new ``metrics.csv`` holding only the header."""
+    with open(path, "w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerow(METRIC_COLUMNS)
+
+
+def _write_row(path: Path, row: dict[str, Any], columns: Sequence[str]) -> None:
     values = [f"{v:.6g}" if isinstance(v, float) else v for v in (row.get(k, "") for k in columns)]
     with open(path, "a", newline="") as f:
         csv.writer(f, lineterminator="\n").writerow(values)
