@@ -2,7 +2,8 @@
 
 Steps, each a plain ``robostriker`` command (printed before it runs, so the run can be repeated by hand):
 
-1. retarget the clip from ``../shared/mocap`` (default: Bandai's ``punch_normal_001``, 7.4 s) at 50 Hz;
+1. retarget the clip from ``../shared/mocap`` (default: Bandai's ``punch_normal_001``, 7.4 s) at 50 Hz,
+   with the balance pass if ``--balance`` is given;
 2. put it in a library and release it as ``v1.0.0``;
 3. ``train tracker`` for a wall-clock budget (``timeout``; the newest checkpoint is what counts, and the
    run can be continued with ``--resume``), pinned to two cores with ``taskset``;
@@ -15,7 +16,8 @@ and ``RUN/learning_curve.png``.
 Usage::
 
     python benchmarks/bench_tracker_train.py [--clip PATH] [--out DIR] [--minutes 105] [--envs 128]
-        [--reward-sigma root_pos=0.1] [--mini-batches 1] [--torch-threads 2]
+        [--reward-sigma root_pos=0.1] [--mini-batches 1] [--torch-threads 2] [--hidden-dims 256 128 64]
+        [--balance]
 """
 
 from __future__ import annotations
@@ -61,6 +63,14 @@ def main() -> int:
         help="threads of the network updates passed to train tracker (default: the toolkit's, 1); "
         "2 is faster only while nothing else runs on the two cores",
     )
+    parser.add_argument(
+        "--hidden-dims",
+        type=int,
+        nargs="+",
+        default=None,
+        help="actor and critic layer sizes passed to train tracker (default: the toolkit's, 512 256 128)",
+    )
+    parser.add_argument("--balance", action="store_true", help="retarget with the balance pass (--balance)")
     args = parser.parse_args()
     if not args.clip.is_file():
         print(f"skipped: {args.clip} is absent (the dev clips live in ../shared/mocap)")
@@ -68,7 +78,8 @@ def main() -> int:
     rs = [sys.executable, "-m", "robostriker.cli.main"]
     out, lib, run_dir = args.out, args.out / "lib", args.out / "run"
     stem = args.clip.stem
-    run([*rs, "retarget", str(args.clip), "-o", str(out / "retarget"), "--fps", "50"])
+    balance = ["--balance"] if args.balance else []
+    run([*rs, "retarget", str(args.clip), "-o", str(out / "retarget"), "--fps", "50", *balance])
     run([*rs, "library", "init", str(lib)])
     run(
         [*rs, "library", "add", str(lib), str(out / "retarget" / f"{stem}.npz"), "--tag", "strike"],
@@ -96,6 +107,7 @@ def main() -> int:
         *(["--reward-sigma", *args.reward_sigma] if args.reward_sigma else []),
         *(["--mini-batches", str(args.mini_batches)] if args.mini_batches is not None else []),
         *(["--torch-threads", str(args.torch_threads)] if args.torch_threads is not None else []),
+        *(["--hidden-dims", *map(str, args.hidden_dims)] if args.hidden_dims else []),
     ]
     if (run_dir / "config.json").exists():
         train = [*rs, "train", "tracker", "--resume", str(run_dir), "--iterations", "100000"]

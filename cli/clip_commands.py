@@ -27,8 +27,10 @@ def clips_at(path: Path, *, version: str | None) -> list[tuple[str, Any]]:
     if version is not None:
         raise InputError("--version applies to a library folder only", path=path)
     files = find_import_sources([path])
-    root = path if path.is_dir() else path.parent
-    return [(str(f.relative_to(root).with_suffix("")), import_any(f)) for f in files]
+    # The finder returns absolute paths, so the root is resolved too: a relative argument such as
+    # `validate out/clip.npz` must name its clips relative to the folder it gives.
+    root = (path if path.is_dir() else path.parent).resolve()
+    return [(str(f.resolve().relative_to(root).with_suffix("")), import_any(f)) for f in files]
 
 
 ImportFormat = Literal["auto", "gmr", "unitree-csv", "mjlab", "beyondmimic", "robostriker"]

@@ -133,6 +133,9 @@ class Retarget:
     """A TOML name map for a skeleton that no shipped family recognises."""
     force: bool = False
     """Redo clips whose outputs are up to date."""
+    balance: bool = False
+    """Move the centre of mass so that the zero-moment point stays on the stance soles, with low swing
+    feet that the other foot cannot carry turned into sliding supports (README: Balance pass)."""
 
     def run(self) -> int:
         from tqdm import tqdm
@@ -150,6 +153,7 @@ class Retarget:
             up=self.up,
             name_map=self.name_map,
             force=self.force,
+            balance=self.balance,
         )
         with tqdm(total=len(sources), unit="clip", desc="retarget", disable=len(sources) < 2) as bar:
             outcomes = run_batch(

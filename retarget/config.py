@@ -181,6 +181,50 @@ class CollisionConfig:
 
 
 @dataclass(frozen=True)
+class BalanceConfig:
+    """The balance pass (see balance.py): the CoM moved so that its zero-moment point stays on the soles.
+
+    Attributes:
+        enabled: Run the pass on the output trajectory (off by default: it changes the motion).
+        margin: Distance the zero-moment point keeps inside the stance soles' hull [m].
+        slide_clearance: A swing phase whose foot never lifts its lowest sole point higher than this may
+            become a sliding support [m]...
+        slide_unsupported: ...if the other foot cannot carry the body in at least this share of it [-].
+        velocity_weight: Weight of the CoM offset's squared velocity against its squared size [s^2].
+        accel_weight: Weight of its squared acceleration [s^4]; keeps the offset from buying balance with
+            jerky CoM accelerations.
+        slack_weight: Cost of a frame's constraint giving way, against the squared offset [-]; large, so
+            that slack appears only where no offset can satisfy every frame.
+        com_cost: IK cost of the CoM target, horizontally [1/m]...
+        com_height_cost: ...and vertically [1/m].
+        sole_cost: IK cost of each sole's first-pass pose [1/m, 1/rad].
+        pelvis_cost: IK cost of the pelvis's first-pass orientation [1/rad].
+        leg_posture_cost: IK cost of the legs' first-pass joint angles [1/rad] (low: the legs move the CoM)...
+        upper_posture_cost: ...and of the waist's and arms' [1/rad] (high: the upper body keeps its pose).
+        damping: Levenberg-Marquardt damping of the IK steps.
+        iterations: Cap on IK iterations per frame.
+        qp_solver: QP solver (a qpsolvers name) for the offset and the IK steps.
+    """
+
+    enabled: bool = False
+    margin: float = 0.01
+    slide_clearance: float = 0.1
+    slide_unsupported: float = 0.5
+    velocity_weight: float = 0.01
+    accel_weight: float = 4e-4
+    slack_weight: float = 1e4
+    com_cost: float = 2.0
+    com_height_cost: float = 1.0
+    sole_cost: float = 100.0
+    pelvis_cost: float = 1.0
+    leg_posture_cost: float = 0.05
+    upper_posture_cost: float = 1.0
+    damping: float = 1e-2
+    iterations: int = 30
+    qp_solver: str = "daqp"
+
+
+@dataclass(frozen=True)
 class RetargetConfig:
     """Everything that decides a retargeting result; saved beside every output."""
 
@@ -191,6 +235,7 @@ class RetargetConfig:
     solver: SolverConfig = field(default_factory=SolverConfig)
     post: PostConfig = field(default_factory=PostConfig)
     collision: CollisionConfig = field(default_factory=CollisionConfig)
+    balance: BalanceConfig = field(default_factory=BalanceConfig)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -1,4 +1,5 @@
-"""One clip, start to finish: human input -> targets -> foot lock -> IK -> height -> post -> robot clip.
+"""One clip, start to finish: human input -> targets -> foot lock -> IK -> height -> post -> (balance) ->
+robot clip.
 
 The steps live in their own modules; this one only wires them together and measures what they did.
 """
@@ -197,6 +198,14 @@ def retarget_human(
         np.round(np.arange(T_out) / fps_out * human.fps).astype(np.int64), human.num_frames - 1
     )
     contacts_out = stance[src_index]
+    balance_metrics: dict[str, float] = {}
+    if config.balance.enabled:
+        from robostriker.retarget.balance import balance_qpos
+
+        out_q, contacts_out, balance_report = balance_qpos(
+            model, out_q, contacts=contacts_out, fps=fps_out, config=config.balance
+        )
+        balance_metrics = balance_report.to_metrics()
     human_names = tuple(sorted(human.pos_w))
     human_pos = np.stack([human.pos_w[n] for n in human_names], axis=1)
     clip = clip_from_qpos(
@@ -219,6 +228,7 @@ def retarget_human(
         floor_geom=FLOOR_GEOM,
     )
     m.update(metrics.target_errors({"fist": fist_err, "foot": foot_err}))
+    m.update(balance_metrics)
     m.update(
         {
             "solved_frames": human.num_frames,

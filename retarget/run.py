@@ -45,6 +45,7 @@ class RetargetOptions:
         config_file: A user TOML layered over the shipped mapping config.
         unit, up, name_map: Overrides for reading the source (see ``robostriker inspect``).
         force: Redo clips whose outputs are up to date.
+        balance: Run the balance pass (see balance.py), whatever the config says.
         command: The command line, recorded in the provenance.
     """
 
@@ -56,6 +57,7 @@ class RetargetOptions:
     up: str | None = None
     name_map: Path | None = None
     force: bool = False
+    balance: bool = False
     command: str = field(default_factory=command_line)
 
     def __post_init__(self) -> None:
@@ -144,7 +146,7 @@ def input_key(source: Path, options: RetargetOptions) -> str:
         "config": _config_files_digest(options.config_file),
         "model": model_hash("g1"),
         "version": toolkit_version(),
-        "options": [options.fps, options.mirror, options.solver, options.unit, options.up],
+        "options": [options.fps, options.mirror, options.solver, options.unit, options.up, options.balance],
         "name_map": file_sha256(options.name_map) if options.name_map else None,
     }
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
@@ -241,6 +243,7 @@ def _retarget_file(
     config = config.replace(
         post=dataclasses.replace(config.post, fps=options.fps),
         solver=dataclasses.replace(config.solver, backend=options.solver),
+        balance=dataclasses.replace(config.balance, enabled=config.balance.enabled or options.balance),
     )
     model = g1_model.load_model(scene=True)
     result = retarget_human(human_input_from_clip(clip_in, fps=options.fps), config=config, model=model)

@@ -256,6 +256,18 @@ def test_validate_path_reads_a_folder(tmp_path: Path, clean: RobotClip) -> None:
         validate_path(tmp_path / "empty")
 
 
+def test_a_relative_path_names_clips_from_its_folder(
+    tmp_path: Path, clean: RobotClip, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from robostriker.cli.clip_commands import clips_at
+
+    save_clip(clean, tmp_path / "out" / "a.npz")
+    save_clip(clean, tmp_path / "out" / "sub" / "b.npz")
+    monkeypatch.chdir(tmp_path)
+    assert [name for name, _ in clips_at(Path("out/a.npz"), version=None)] == ["a"]
+    assert [name for name, _ in clips_at(Path("out"), version=None)] == ["a", "sub/b"]
+
+
 # -- Inverse dynamics --------------------------------------------------------------------------------
 
 
