@@ -145,14 +145,14 @@ def com_and_support(
         # Body 1 is the floating pelvis, whose subtree is the whole robot.
         com[t] = data.subtree_com[1]
         # A stance foot supports at its contact points on the floor; a foot on its toes only at those.
-        points = [
-            data.geom_xpos[g, :2]
-            for k in range(2)
-            if contacts[t, k]
-            for g in soles[k]
-            if data.geom_xpos[g, 2] - model.geom_size[g, 0]
-            <= lowest_sole(model, data, soles[k]) + CONTACT_BAND
-        ]
+        points = []
+        for k in np.flatnonzero(contacts[t]):
+            heights = data.geom_xpos[soles[k], 2] - model.geom_size[soles[k], 0]
+            points += [
+                data.geom_xpos[g, :2]
+                for g, h in zip(soles[k], heights, strict=True)
+                if h <= heights.min() + CONTACT_BAND
+            ]
         polygons.append(_hull(np.array(points)) if points else None)
     return com, polygons
 
