@@ -17,7 +17,7 @@ Usage::
 
     python benchmarks/bench_tracker_train.py [--clip PATH] [--out DIR] [--minutes 105] [--envs 128]
         [--reward-sigma root_pos=0.1] [--mini-batches 1] [--torch-threads 2] [--hidden-dims 256 128 64]
-        [--balance]
+        [--balance] [--iterations 5000]
 """
 
 from __future__ import annotations
@@ -71,6 +71,12 @@ def main() -> int:
         help="actor and critic layer sizes passed to train tracker (default: the toolkit's, 512 256 128)",
     )
     parser.add_argument("--balance", action="store_true", help="retarget with the balance pass (--balance)")
+    parser.add_argument(
+        "--iterations",
+        type=int,
+        default=100000,
+        help="stop training after this many iterations even if time is left (default: only the time budget)",
+    )
     args = parser.parse_args()
     if not args.clip.is_file():
         print(f"skipped: {args.clip} is absent (the dev clips live in ../shared/mocap)")
@@ -98,7 +104,7 @@ def main() -> int:
         "--envs",
         str(args.envs),
         "--iterations",
-        "100000",
+        str(args.iterations),
         "--save-every",
         "25",
         "--seed",
@@ -110,7 +116,7 @@ def main() -> int:
         *(["--hidden-dims", *map(str, args.hidden_dims)] if args.hidden_dims else []),
     ]
     if (run_dir / "config.json").exists():
-        train = [*rs, "train", "tracker", "--resume", str(run_dir), "--iterations", "100000"]
+        train = [*rs, "train", "tracker", "--resume", str(run_dir), "--iterations", str(args.iterations)]
     # timeout ends the run at the budget; exit status 124 is that, not a failure.
     run(["timeout", f"{args.minutes * 60:.0f}", "taskset", "-c", "0,1", *train], check=False)
     run([*rs, "eval", "tracker", str(run_dir), "--episodes", str(args.episodes)])
