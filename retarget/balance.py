@@ -201,10 +201,18 @@ def sliding_supports(
         fps: Frame rate [Hz].
         config: ``slide_clearance`` and ``slide_unsupported`` decide which phases turn.
     """
-    out = np.asarray(contacts, dtype=bool).copy()
-    com, polygons = com_and_support(model, qpos, out)
+    contacts = np.asarray(contacts, dtype=bool)
+    com, polygons = com_and_support(model, qpos, contacts)
     excess = support_excess(zero_moment_points(com, fps=fps), polygons)
-    clearance = sole_clearance(model, qpos)
+    return _low_swings_to_supports(contacts, excess, sole_clearance(model, qpos), config)
+
+
+def _low_swings_to_supports(
+    contacts: BoolArray, excess: FloatArray, clearance: FloatArray, config: BalanceConfig
+) -> BoolArray:
+    """The rule of :func:`sliding_supports`, on the (T,) ZMP excess under ``contacts`` and the (T, 2)
+    sole clearances [m]."""
+    out = contacts.copy()
     for k in range(2):
         for a, b in _runs(~out[:, k]):
             # Unsupported: outside the other foot's sole, or no support at all.
@@ -343,7 +351,7 @@ def balance_qpos(
         raise ValueError(f"contacts: expected shape ({len(qpos)}, 2), got {contacts.shape}")
     com, polygons = com_and_support(model, qpos, contacts)
     before = support_excess(zero_moment_points(com, fps=fps), polygons)
-    supports = sliding_supports(model, qpos, contacts, fps=fps, config=config)
+    supports = _low_swings_to_supports(contacts, before, sole_clearance(model, qpos), config)
     slide = supports & ~contacts
     _, polygons = com_and_support(model, qpos, supports)
     offsets, slack = com_offsets(com, polygons, fps=fps, config=config)
