@@ -139,11 +139,8 @@ def com_and_support(
     com = np.empty((len(qpos), 3))
     polygons: list[FloatArray | None] = []
     for t, q in enumerate(qpos):
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        # Body 1 is the floating pelvis, whose subtree is the whole robot.
-        com[t] = data.subtree_com[1]
+        # _com leaves the frame's kinematics in data, so the sole points below read from it.
+        com[t] = _com(model, data, q)
         # A stance foot supports at its contact points on the floor; a foot on its toes only at those.
         points = []
         for k in np.flatnonzero(contacts[t]):
@@ -456,7 +453,9 @@ def _second_pass(
 
 
 def _com(model: mujoco.MjModel, data: mujoco.MjData, q: FloatArray) -> FloatArray:
+    """The whole-body CoM of configuration ``q`` in the world [m]; leaves its kinematics in ``data``."""
     data.qpos[:] = q
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
+    # Body 1 is the floating pelvis, whose subtree is the whole robot.
     return data.subtree_com[1].copy()
