@@ -35,6 +35,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import os
 import pickle
@@ -54,6 +55,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from robostriker.mocap.load import SUPPORTED_EXTENSIONS, load_motion
+from robostriker.mocap.ops import drop_rest_pose
 from robostriker.retarget.config import load_config
 from robostriker.retarget.ik.human import HumanInput, human_input_from_clip
 from robostriker.retarget.ik.pipeline import FLOOR_GEOM, RetargetResult, retarget_human, velocity_limits
@@ -153,6 +155,8 @@ def body_positions(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
 
 def run_clip(path: Path, name: str) -> ClipRun:
     clip = load_motion(path)
+    # As `robostriker retarget` does: a rest pose written before the take is dropped.
+    clip = dataclasses.replace(clip, motion=drop_rest_pose(clip.motion)[0])
     config = load_config(family=clip.skeleton_map.family)
     # As `robostriker retarget` does: the human motion is resampled to the output rate before the IK.
     human = human_input_from_clip(clip, fps=config.post.fps)

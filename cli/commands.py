@@ -142,6 +142,9 @@ class Retarget:
     """Retarget the source from this time on [s]."""
     end: float | None = None
     """Retarget the source up to this time [s] (default: its end)."""
+    keep_rest_pose: bool = False
+    """Keep a first frame that jumps to the second faster than a body moves (a rest pose that some
+    exporters write before the take); by default it is dropped, with a warning."""
 
     def run(self) -> int:
         from tqdm import tqdm
@@ -162,6 +165,7 @@ class Retarget:
             balance=self.balance,
             start=self.start,
             end=self.end,
+            keep_rest_pose=self.keep_rest_pose,
         )
         with tqdm(total=len(sources), unit="clip", desc="retarget", disable=len(sources) < 2) as bar:
             outcomes = run_batch(

@@ -19,10 +19,18 @@ from numpy.typing import NDArray
 from robostriker.mocap import rotations as rot
 from robostriker.mocap.errors import InputError
 from robostriker.mocap.families import CANONICAL_JOINTS, END_POINTS, SkeletonMap
-from robostriker.mocap.motion import FloatArray, Motion, MotionMeta, Skeleton
+from robostriker.mocap.motion import FloatArray, Motion, MotionMeta, Skeleton, forward_kinematics
 from robostriker.mocap.normalize import up_vector
 
-__all__ = ["CanonicalPose", "canonical_view", "mirror", "resample", "trim"]
+__all__ = [
+    "CanonicalPose",
+    "canonical_view",
+    "drop_rest_pose",
+    "mirror",
+    "resample",
+    "rest_pose_jump",
+    "trim",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -235,3 +243,43 @@ def canonical_view(motion: Motion, skeleton_map: SkeletonMap) -> CanonicalPose:
     index: NDArray[np.int64] = np.array([skeleton_map.index(n) for n in names], dtype=np.int64)
     pos_w, quat_w = motion.global_transforms()
     return CanonicalPose(names=names, pos_w=pos_w[:, index], quat_w=quat_w[:, index], fps=motion.fps)
+
+
+#: A first frame from which some joint moves faster than this to the second is a rest pose [m/s]. People
+#: move their fists at up to about 15 m/s; the rest poses that exporters write before a take (a T-pose at
+#: the origin, say) jump to the take's first pose at 30-90 m/s.
+REST_POSE_SPEED = 25.0
+
+
+def rest_pose_jump(motion: Motion, *, max_speed: float = REST_POSE_SPEED) -> float | None:
+    """The speed of the fastest joint from the first frame to the second [m/s], if the first frame is a
+    rest pose written before the take; None otherwise.
+
+    Some exporters (Xsens MVN's BVH, the cgspeed conversions of CMU's takes) store the skeleton's rest pose
+    as frame 0. Retargeted, it becomes a frame from which the robot leaps to the take's first pose, which a
+    tracker cannot follow and the validator rightly calls a teleport. The first frame counts as a rest pose
+    where some joint moves faster than ``max_speed`` to the second frame while none does from the second to
+    the third, so that a take that is fast or broken throughout is left as it is.
+
+    Args:
+        motion: A normalised clip (metres).
+        max_speed: Joint speed above which a step is a jump [m/s].
+    """
+    if not motion.meta.normalized:
+        raise ValueError("motion: expected a normalised clip (metres, Z-up); see normalize_motion")
+    if motion.num_frames < 3:
+        return None
+    pos_w, _ = forward_kinematics(motion.skeleton.parents, motion.local_pos[:3], motion.local_quat[:3])
+    speed = np.linalg.norm(np.diff(pos_w, axis=0), axis=-1).max(axis=1) * motion.fps
+    if speed[0] > max_speed and speed[1] <= max_speed:
+        return float(speed[0])
+    return None
+
+
+def drop_rest_pose(motion: Motion) -> tuple[Motion, float | None]:
+    """``motion`` without a first frame that is a rest pose (see :func:`rest_pose_jump`), and that
+    frame's jump [m/s]; the motion unchanged and None where there is none. Times start again at 0."""
+    jump = rest_pose_jump(motion)
+    if jump is None:
+        return motion, None
+    return trim(motion, start=1.0 / motion.fps), jump

@@ -110,6 +110,12 @@ class SolverConfig:
             each frame at a different point of its iterations' swing (chatter); the pull makes such joints
             follow the smoothed trajectory, and the targets win wherever they constrain.
         smooth_sigma: Standard deviation of that smoothing, in time [s] (0: one pass).
+        smooth_target_scales: Targets whose weights the smoothing pass multiplies, as
+            ``"PATTERN=FACTOR"`` entries (shell-style target-name patterns; a later entry wins). The
+            smoothed reference is a blurred copy of the motion (a Gaussian of 0.05 s keeps about 29% of a
+            5 Hz punch's amplitude), so pulling the arms towards it pulls the fists off their targets; a
+            stronger fist weight in that pass keeps them there while the pull still settles the joints
+            that the targets leave free. (Stronger sole weights would make the kicking leg chatter.)
         joint_ranges: Narrower ranges for the IK than the official ones, as ``"PATTERN=LOW,HIGH"`` entries
             [rad] (shell-style joint-name patterns; intersected with the official range). The G1's knee
             bends 5 degrees backwards: a stretched leg then has two IK solutions mirrored about the
@@ -141,7 +147,8 @@ class SolverConfig:
     posture_cost: float = 0.02
     posture_costs: tuple[str, ...] = ()
     smooth_cost: float = 2.0
-    smooth_sigma: float = 0.04
+    smooth_sigma: float = 0.05
+    smooth_target_scales: tuple[str, ...] = ("*_fist=2.0",)
     joint_ranges: tuple[str, ...] = ()
     lm_damping: float = 0.0
     hold_scale: float = 4.0

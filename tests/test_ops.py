@@ -12,7 +12,15 @@ from robostriker.mocap import rotations as rot
 from robostriker.mocap.errors import InputError
 from robostriker.mocap.families import CANONICAL_JOINTS, END_POINTS, SkeletonMap, recognize
 from robostriker.mocap.motion import Motion, MotionMeta, Skeleton
-from robostriker.mocap.ops import canonical_view, mirror, resample, trim
+from robostriker.mocap.ops import (
+    REST_POSE_SPEED,
+    canonical_view,
+    drop_rest_pose,
+    mirror,
+    resample,
+    rest_pose_jump,
+    trim,
+)
 
 # A LAFAN-named human, Z-up, facing +X, left = +Y [m]; slightly asymmetric so that mirroring must swap
 # the offsets too: (name, parent, offset).
@@ -236,3 +244,39 @@ def test_real_clip_mirror_and_resample(shared_mocap: Path) -> None:
     assert back.num_frames == motion.num_frames
     rest = np.linalg.norm(motion.skeleton.offsets[1:], axis=-1)
     np.testing.assert_allclose(bone_lengths(back), np.broadcast_to(rest, bone_lengths(back).shape), atol=1e-9)
+
+
+def _with_rest_frame(motion: Motion, *, lift: float, rest: bool = True) -> Motion:
+    """``motion`` with a new frame 0: the root ``lift`` above the take's first pose, in the rest pose (no
+    joint rotated) or else in the take's first pose."""
+    rest_pos = motion.local_pos[:1].copy()
+    rest_pos[0, 0] += (0.0, 0.0, lift)
+    rest_quat = motion.local_quat[:1].copy()
+    if rest:
+        rest_quat[...] = (1.0, 0.0, 0.0, 0.0)
+    return motion.replace(
+        local_pos=np.concatenate([rest_pos, motion.local_pos]),
+        local_quat=np.concatenate([rest_quat, motion.local_quat]),
+        meta=dataclasses.replace(motion.meta, foot_contacts=None),
+    )
+
+
+def test_a_rest_pose_before_the_take_is_found_and_a_fast_take_is_not() -> None:
+    motion = make_motion()
+    assert rest_pose_jump(motion) is None
+    # A rest pose 0.5 m above the take's first pose, at 60 Hz: the root alone jumps at 30 m/s.
+    jump = rest_pose_jump(_with_rest_frame(motion, lift=0.5))
+    assert jump is not None and jump >= 0.5 * 60.0
+    dropped, dropped_jump = drop_rest_pose(_with_rest_frame(motion, lift=0.5))
+    assert dropped_jump == jump
+    np.testing.assert_array_equal(dropped.local_pos, motion.local_pos)
+    same, none = drop_rest_pose(motion)
+    assert same is motion and none is None
+    # A first step just under the threshold is motion, not a rest pose; just over, it is one.
+    assert rest_pose_jump(_with_rest_frame(motion, lift=0.95 * REST_POSE_SPEED / 60.0, rest=False)) is None
+    assert rest_pose_jump(_with_rest_frame(motion, lift=1.1 * REST_POSE_SPEED / 60.0, rest=False)) is not None
+    # A take that jumps at every frame is broken throughout: nothing is dropped, the validator says why.
+    jumpy = motion.replace(local_pos=motion.local_pos + np.where(np.arange(61) % 2, 0.0, 1.0)[:, None, None])
+    assert rest_pose_jump(jumpy) is None
+    with pytest.raises(ValueError, match="motion: expected a normalised clip"):
+        rest_pose_jump(motion.replace(meta=dataclasses.replace(motion.meta, normalized=False)))

@@ -176,3 +176,32 @@ def test_start_and_end_retarget_a_stretch_of_the_source(short_clip: Path, tmp_pa
     assert whole.status == "ok" and load_clip(tmp_path / f"{short_clip.stem}.npz").num_frames == 76
     with pytest.raises(ValueError, match="start, end"):
         RetargetOptions(start=1.0, end=0.5)
+
+
+def test_a_rest_pose_before_the_take_is_dropped_unless_kept(short_clip: Path, tmp_path: Path) -> None:
+    """Exporters that write the rest pose as frame 0 (Xsens MVN's BVH, CMU's cgspeed files) would give
+    the robot a leap into the take; retarget drops that frame, says so, and records it."""
+    motion = read_bvh(short_clip)
+    rest = motion.local_quat[:1].copy()
+    rest[..., :] = (1.0, 0.0, 0.0, 0.0)
+    lifted = motion.local_pos[:1].copy()
+    lifted[0, 0, 1] += 60.0  # 0.6 m up (the file is in centimetres, Y-up)
+    src = tmp_path / "with_rest.bvh"
+    write_bvh(
+        motion.replace(
+            local_pos=np.concatenate([lifted, motion.local_pos]),
+            local_quat=np.concatenate([rest, motion.local_quat]),
+        ),
+        src,
+        euler_order="YXZ",
+    )
+    (o,) = run_batch([src], tmp_path / "dropped", RetargetOptions(fps=50.0))
+    assert o.status == "ok", o.error
+    clip = load_clip(tmp_path / "dropped" / "with_rest.npz")
+    assert clip.provenance["source"]["rest_pose_dropped"] is True
+    assert clip.provenance["source"]["frames"] == motion.num_frames
+    (kept,) = run_batch([src], tmp_path / "kept", RetargetOptions(fps=50.0, keep_rest_pose=True))
+    assert kept.status == "ok", kept.error
+    kept_clip = load_clip(tmp_path / "kept" / "with_rest.npz")
+    assert kept_clip.provenance["source"]["rest_pose_dropped"] is False
+    assert kept_clip.provenance["source"]["frames"] == motion.num_frames + 1

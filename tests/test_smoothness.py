@@ -10,6 +10,7 @@ trim invariance is tested beside smoothness.
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -199,3 +200,43 @@ def test_a_reference_of_the_wrong_length_is_refused(model: mujoco.MjModel) -> No
         solver.solve(
             result.targets, q_init=result.qpos_source_rate[0], reference=result.qpos_source_rate[:-1]
         )
+
+
+def test_a_stronger_fist_weight_in_the_smoothing_pass_keeps_the_fists_on_target(
+    model: mujoco.MjModel,
+) -> None:
+    """The smoothing pass pulls the arms towards a blurred copy of the punches, which pulls the fists
+    short; doubling the fists' weight in that pass (the default) brings them closer to their targets
+    without bringing the chatter back."""
+    config = load_config()
+    human = _punching_boxer(model, config, 50.0, 3.0)
+    plain = replace(config, solver=replace(config.solver, smooth_target_scales=()))
+    fist_plain = retarget_human(human, config=plain, model=model).metrics["fist_error_median_m"]
+    result = retarget_human(human, config=config, model=model)
+    assert result.metrics["fist_error_median_m"] < 0.85 * fist_plain
+    s = joint_smoothness(result.clip.joint_pos[50:], fps=50.0)
+    assert s.chatter_fraction < 0.002, s
+
+
+def test_smoothing_target_scales_multiply_the_named_targets_only() -> None:
+    from robostriker.retarget.ik.pipeline import smoothing_cost_scale
+    from robostriker.retarget.ik.targets import TargetSet
+
+    T = 4
+    targets = TargetSet(
+        pos_w={n: np.zeros((T, 3)) for n in ("pelvis", "left_fist", "right_fist", "left_sole")},
+        rot_w={},
+        frame={},
+        scale=None,  # type: ignore[arg-type]
+    )
+    held = np.array([1.0, np.inf, 2.0, 1.0])
+    out = smoothing_cost_scale(targets, {"left_sole": held}, ("*_fist=2.0", "right_fist=3"))
+    np.testing.assert_array_equal(out["left_fist"], np.full(T, 2.0))
+    np.testing.assert_array_equal(out["right_fist"], np.full(T, 3.0))
+    np.testing.assert_array_equal(out["left_sole"], held)
+    assert "pelvis" not in out
+    with pytest.raises(ValueError, match=re.escape("'*_hand' names no target; targets: pelvis, left_fist")):
+        smoothing_cost_scale(targets, {}, ("*_hand=2",))
+    for bad in ("left_fist", "left_fist=0", "left_fist=inf", "left_fist=x"):
+        with pytest.raises(ValueError, match="expected 'PATTERN=FACTOR' with a finite factor > 0"):
+            smoothing_cost_scale(targets, {}, (bad,))

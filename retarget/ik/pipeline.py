@@ -6,8 +6,10 @@ The steps live in their own modules; this one only wires them together and measu
 
 from __future__ import annotations
 
+import fnmatch
 import logging
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -120,6 +122,37 @@ def height_correction(model: mujoco.MjModel, qpos: FloatArray) -> float:
     return float(max(0.0, -lowest_over_clip(model, qpos, geoms).min()))
 
 
+def smoothing_cost_scale(
+    targets: TargetSet, cost_scale: Mapping[str, FloatArray], entries: tuple[str, ...]
+) -> dict[str, FloatArray]:
+    """The smoothing pass's factors on the target weights: ``cost_scale`` times the factor of the last
+    ``"PATTERN=FACTOR"`` entry that names each target (``config.smooth_target_scales``)."""
+    names = list(targets.pos_w)
+    factor = dict.fromkeys(names, 1.0)
+    for entry in entries:
+        pattern, sep, value = entry.partition("=")
+        try:
+            f = float(value)
+        except ValueError:
+            f = -1.0
+        if not sep or not (f > 0 and np.isfinite(f)):
+            raise ValueError(
+                "config.smooth_target_scales: expected 'PATTERN=FACTOR' with a finite factor > 0, "
+                f"got {entry!r}"
+            )
+        hits = [n for n in names if fnmatch.fnmatchcase(n, pattern.strip())]
+        if not hits:
+            raise ValueError(
+                f"config.smooth_target_scales: {pattern!r} names no target; targets: {', '.join(names)}"
+            )
+        factor.update(dict.fromkeys(hits, f))
+    out = {k: np.asarray(v, dtype=np.float64) for k, v in cost_scale.items()}
+    for name, f in factor.items():
+        if f != 1.0:
+            out[name] = f * out.get(name, np.ones(len(targets.pos_w[name])))
+    return out
+
+
 def solve_smoothed(
     solver: FrameRetargeter,
     targets: TargetSet,
@@ -136,17 +169,20 @@ def solve_smoothed(
     point of the Gauss-Newton steps' swing: chatter. The first pass is that solve; its trajectory,
     smoothed by a Gaussian of ``smooth_sigma`` seconds, becomes the reference of the second, which starts
     each frame there and pulls every joint towards it with ``smooth_cost``, with every target, limit, hold
-    and contact of the first. The pull makes each frame's objective well-conditioned, and it depends on
-    the clip only through a window of a few sigma around the frame, not on the history of the solve: a
-    trimmed copy of a clip still agrees with the original a few seconds after the cut. (A pull towards
+    and contact of the first (the fists weighted up by ``smooth_target_scales``). The pull makes each
+    frame's objective well-conditioned, and it depends on the clip only through a window of a few sigma
+    around the frame, not on the history of the solve: a trimmed copy of a clip still agrees with the
+    original a few seconds after the cut. (A pull towards
     the previous frames' extrapolation smooths as well, but keeps a trimmed copy on whatever arm branch it
     started on.)
     """
+    # Checked before the first pass, so that a bad entry fails at once, not after minutes of solving.
+    second_scale = smoothing_cost_scale(targets, cost_scale, config.smooth_target_scales)
     first = solver.solve(targets, q_init=q_init, cost_scale=cost_scale)
     if not (config.smooth_cost > 0 and config.smooth_sigma > 0):
         return first
     reference = post.smooth_qpos(first.qpos, fps=fps, sigma=config.smooth_sigma)
-    second = solver.solve(targets, q_init=q_init, cost_scale=cost_scale, reference=reference)
+    second = solver.solve(targets, q_init=q_init, cost_scale=second_scale, reference=reference)
     return IKResult(
         qpos=second.qpos,
         iterations=first.iterations + second.iterations,

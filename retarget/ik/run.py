@@ -48,6 +48,8 @@ class RetargetOptions:
         balance: Run the balance pass (see balance.py), whatever the config says.
         start, end: Retarget only the source's stretch from ``start`` to ``end`` [s] (default: all of it);
             the height and segment lengths still come from the rest skeleton, so they do not change.
+        keep_rest_pose: Keep a first frame that is a rest pose written before the take (see
+            :func:`~robostriker.mocap.ops.rest_pose_jump`); by default it is dropped, with a warning.
         command: The command line, recorded in the provenance.
     """
 
@@ -62,6 +64,7 @@ class RetargetOptions:
     balance: bool = False
     start: float = 0.0
     end: float | None = None
+    keep_rest_pose: bool = False
     command: str = field(default_factory=command_line)
 
     def __post_init__(self) -> None:
@@ -145,16 +148,21 @@ def _config_files_digest(user_file: Path | None) -> str:
 
 def input_key(source: Path, options: RetargetOptions) -> str:
     """A digest of everything that decides a clip's outputs."""
+    from robostriker.retarget.config import load_config
     from robostriker.retarget.robot.registry import model_hash
 
     parts = {
         "source": file_sha256(source),
         "config": _config_files_digest(options.config_file),
+        # The shipped defaults in code, so that outputs made before a default changed are not taken as
+        # up to date.
+        "defaults": load_config().digest(),
         "model": model_hash("g1"),
         "version": toolkit_version(),
         "options": [options.fps, options.mirror, options.solver, options.unit, options.up, options.balance],
         # Only a trimmed run adds its range, so the keys of untrimmed outputs stay what they were.
         **({"trim": [options.start, options.end]} if options.start or options.end is not None else {}),
+        **({"keep_rest_pose": True} if options.keep_rest_pose else {}),
         "name_map": file_sha256(options.name_map) if options.name_map else None,
     }
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
@@ -245,12 +253,25 @@ def _retarget_file(
                 seconds=0.0,
             )
 
+    from robostriker.mocap.ops import drop_rest_pose, trim
+
     clip_in = load_motion(source, unit=options.unit, up=options.up, name_map=options.name_map)
     if options.start or options.end is not None:
-        from robostriker.mocap.ops import trim
-
         clip_in = dataclasses.replace(
             clip_in, motion=trim(clip_in.motion, start=options.start, end=options.end)
+        )
+    # The user's range is in the source's own times, so the rest pose goes after it (and only a range
+    # that starts at the source's first frame can hold it).
+    rest_jump = None
+    if not (options.keep_rest_pose or options.start > 0):
+        motion, rest_jump = drop_rest_pose(clip_in.motion)
+        clip_in = dataclasses.replace(clip_in, motion=motion)
+    if rest_jump is not None:
+        logger.warning(
+            "%s: frame 0 jumps to frame 1 at %.0f m/s, faster than a body moves: a rest pose before the "
+            "take, dropped (--keep-rest-pose keeps it)",
+            source,
+            rest_jump,
         )
     family = clip_in.skeleton_map.family
     config = load_config(family=family, user_file=options.config_file)
@@ -274,6 +295,7 @@ def _retarget_file(
             "up_axis": meta.up_axis,
             "height_m": clip_in.height_m,
             "trim_s": [options.start, options.end],
+            "rest_pose_dropped": rest_jump is not None,
         },
         "mapping_config": {
             "sha256": config.digest(),
