@@ -5,7 +5,8 @@ Every arena plays one bout with the policy's mean action, from the run's own sta
 until the learner goes down or leaves the ring, or to the time limit. Reported over all bouts: the share
 without a fall, hit efficiency (landed strikes over attempts), engagement rate, base orientation
 stability over the steps before a fall, torque smoothness, and the mean bout length. The trajectories can
-be kept for rendering (:func:`~robostriker.strategy.render.render_bout`).
+be kept for rendering (:func:`~robostriker.strategy.render.render_bout`); recording and counting are
+:mod:`~robostriker.strategy.bouts`', shared with the tournament.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import torch
 
 from robostriker.mocap.errors import InputError
 from robostriker.skills.runlog import resolve_checkpoint
-from robostriker.strategy import metrics as m
+from robostriker.strategy.bouts import BoutRecord, score
 from robostriker.strategy.warmup import CHECKPOINT_FORMAT, build, read_config
 
 logger = logging.getLogger(__name__)
@@ -58,24 +59,6 @@ class WarmupEval:
         return dataclasses.asdict(self)
 
 
-@dataclass
-class BoutRecord:
-    """One arena's bout, step by step: what the metrics and the renderer read."""
-
-    qpos: list[np.ndarray]  # (2, 36) per step: both robots
-    fist_pos: list[np.ndarray]
-    fist_vel: list[np.ndarray]
-    fist_force: list[np.ndarray]
-    target_pos: list[np.ndarray]
-    target_vel: list[np.ndarray]
-    gravity_b: list[np.ndarray]
-    torque: list[np.ndarray]
-    fell: bool = False
-    #: The blue robot's fists, per step, where it boxes back (a match between two entrants).
-    other_fist_pos: list[np.ndarray] = dataclasses.field(default_factory=list)
-    other_fist_force: list[np.ndarray] = dataclasses.field(default_factory=list)
-
-
 def play_bouts(
     run_dir: str | os.PathLike[str], *, bouts: int = 20, seed: int = 1, checkpoint: str | None = None
 ) -> tuple[list[BoutRecord], Path]:
@@ -94,7 +77,7 @@ def play_bouts(
     policy = t.alg.get_policy().eval()
     env = t.env
     env.set_task_share(1.0)
-    records = [BoutRecord([], [], [], [], [], [], [], []) for _ in range(bouts)]
+    records = [BoutRecord(both_box=False) for _ in range(bouts)]
     active = np.ones(bouts, dtype=bool)
     obs = env.get_observations()
     try:
@@ -110,18 +93,10 @@ def play_bouts(
             for i in np.flatnonzero(active):
                 if i in ended.arena:
                     k = int(np.flatnonzero(ended.arena == i)[0])
-                    records[i].fell = bool(ended.down[k, 0] or ended.out[k, 0])
+                    records[i].red_fell = bool(ended.down[k, 0] or ended.out[k, 0])
                     active[i] = False
                     continue
-                r = records[i]
-                r.qpos.append(s.qpos[i].copy())
-                r.fist_pos.append(s.fist_pos_w[i, 0].copy())
-                r.fist_vel.append(s.fist_vel_w[i, 0].copy())
-                r.fist_force.append(s.fist_force[i, 0].copy())
-                r.target_pos.append(s.torso_pos_w[i, 1].copy())
-                r.target_vel.append(s.torso_vel_w[i, 1].copy())
-                r.gravity_b.append(grav[i, 0].copy())
-                r.torque.append(s.torque[i, 0].copy())
+                records[i].append(s, grav, i)
     finally:
         env.close()
     return records, path
@@ -135,31 +110,19 @@ def evaluate_warmup(
         raise ValueError(f"bouts: expected at least 1, got {bouts}")
     records, path = play_bouts(run_dir, bouts=bouts, seed=seed, checkpoint=checkpoint)
     dt = read_config(run_dir).env.arena.control_dt
-    hits = attempts = 0
-    engaged, bos, ts, lengths = [], [], [], []
-    for r in records:
-        lengths.append(len(r.qpos) * dt)
-        if not r.qpos:
-            continue
-        attempting = m.strike_attempts(
-            np.asarray(r.fist_pos), np.asarray(r.fist_vel), np.asarray(r.target_pos), np.asarray(r.target_vel)
-        )
-        _, landed, tried = m.hit_efficiency(attempting, np.asarray(r.fist_force))
-        hits, attempts = hits + landed, attempts + tried
-        q = np.asarray(r.qpos)
-        engaged.append(m.engaged(q[:, 0, :3], q[:, 0, 3:7], np.asarray(r.target_pos)))
-        bos.append(np.asarray(r.gravity_b))
-        ts.append(m.torque_smoothness(np.asarray(r.torque)))
+    scores = [score(r, 0) for r in records]
+    hits, attempts = sum(c.hits for c in scores), sum(c.attempts for c in scores)
+    steps = sum(c.steps for c in scores)
     return WarmupEval(
         run=str(run_dir),
         checkpoint=str(path),
         bouts=bouts,
-        no_fall=float(np.mean([not r.fell for r in records])),
+        no_fall=float(np.mean([not r.red_fell for r in records])),
         hit_efficiency=hits / attempts if attempts else 0.0,
         hits=hits,
         attempts=attempts,
-        engagement_rate=float(np.concatenate(engaged).mean()) if engaged else 0.0,
-        bos=m.base_orientation_stability(np.concatenate(bos)) if bos else 0.0,
-        torque_smoothness=float(np.mean(ts)) if ts else 0.0,
-        mean_bout_s=float(np.mean(lengths)),
+        engagement_rate=sum(c.engaged_steps for c in scores) / steps if steps else 0.0,
+        bos=sum(c.bos_sum for c in scores) / steps if steps else 0.0,
+        torque_smoothness=float(np.mean([c.torque_smoothness for c in scores if c.steps])) if steps else 0.0,
+        mean_bout_s=float(np.mean([c.steps for c in scores])) * dt,
     )

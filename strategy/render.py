@@ -19,7 +19,7 @@ import numpy as np
 
 from robostriker.retarget.report.render import add_capsule, add_sphere, render_frames
 from robostriker.strategy.arena_scene import PREFIXES, arena_model, robot_slices
-from robostriker.strategy.evaluate import BoutRecord
+from robostriker.strategy.bouts import BoutRecord
 from robostriker.strategy.metrics import HIT_FORCE
 
 RING_SEGMENTS = 48
@@ -35,7 +35,8 @@ def render_bout(
     width: int = 640,
     height: int = 480,
 ) -> Path:
-    """Render one recorded bout (:func:`~robostriker.strategy.evaluate.play_bouts`) to an MP4."""
+    """Render one recorded bout (:func:`~robostriker.strategy.evaluate.play_bouts`,
+    :func:`~robostriker.strategy.tournament.play_match`) to an MP4."""
     if not record.qpos:
         raise ValueError("record: expected a bout of at least one step, got none")
     model = arena_model()
@@ -53,10 +54,10 @@ def render_bout(
     lookat = np.column_stack((mid[:, 0], mid[:, 1], np.full(len(mid), 0.9)))
     line = both[0, 1, :2] - both[0, 0, :2]
     azimuth = math.degrees(math.atan2(line[1], line[0])) + 90.0
-    # (T, 2) fist forces and (T, 2, 3) positions: the red robot's, then the blue one's where recorded.
-    markers = [(np.asarray(record.fist_force), np.asarray(record.fist_pos))]
-    if record.other_fist_force:
-        markers.append((np.asarray(record.other_fist_force), np.asarray(record.other_fist_pos)))
+    # (T, 2) fist forces and (T, 2, 3) positions: the red robot's, and the blue one's where it boxes back
+    # (a standing target's fists touch the attacker without striking).
+    force, fists = np.asarray(record.fist_force), np.asarray(record.fist_pos)
+    markers = [(force[:, k], fists[:, k]) for k in ((0, 1) if record.both_box else (0,))]
     show = max(1, round(HIT_SHOW_S * fps))
     angles = np.linspace(0.0, 2 * math.pi, RING_SEGMENTS + 1)
     ring = np.column_stack(

@@ -32,10 +32,9 @@ from typing import Any
 import numpy as np
 
 from robostriker.mocap.atomic import atomic_path, atomic_write
-from robostriker.strategy import metrics as m
 from robostriker.strategy.arena import Arena, ArenaConfig
+from robostriker.strategy.bouts import BoutRecord, BoutScore, score
 from robostriker.strategy.entrant import Entrant
-from robostriker.strategy.evaluate import BoutRecord
 
 logger = logging.getLogger(__name__)
 
@@ -53,6 +52,18 @@ class Tally:
     bos_sum: float = 0.0
     ts: list[float] = field(default_factory=list)
 
+    def add(self, counts: BoutScore, outcome: int) -> None:
+        """Add one bout: the entrant's counts and its outcome (+1 won, -1 lost, 0 draw)."""
+        self.bouts += 1
+        self.score += (outcome + 1) / 2
+        self.hits += counts.hits
+        self.attempts += counts.attempts
+        self.engaged += counts.engaged_steps
+        self.steps += counts.steps
+        self.bos_sum += counts.bos_sum
+        if counts.steps:
+            self.ts.append(counts.torque_smoothness)
+
     def summary(self) -> dict[str, float]:
         return {
             "bouts": self.bouts,
@@ -66,76 +77,48 @@ class Tally:
         }
 
 
-def play(
-    red: Entrant, blue: Entrant, *, bouts: int, seed: int, arena: ArenaConfig, tallies: tuple[Tally, Tally]
-) -> np.ndarray:
-    """Play ``bouts`` bouts at once; (bouts,) outcomes (+1 red won, -1 blue won, 0 draw). Each robot's
-    figures are added to its tally."""
+def play_recorded(
+    red: Entrant, blue: Entrant, *, bouts: int, seed: int, arena: ArenaConfig
+) -> tuple[list[BoutRecord], np.ndarray]:
+    """Play ``bouts`` bouts at once: their records and (bouts,) outcomes (+1 red won, -1 blue won, 0
+    draw)."""
     cfg = dataclasses.replace(arena, num_arenas=bouts, seed=seed)
     a = Arena(cfg, auto_reset=False)
     entrants = (red, blue)
+    records = [BoutRecord(both_box=True) for _ in range(bouts)]
     outcome = np.zeros(bouts, dtype=np.int64)
     active = np.ones(bouts, dtype=bool)
-    traces: list[list[dict[str, np.ndarray]]] = [[], []]
     try:
         for _ in range(a.max_steps):
             obs = np.concatenate((a.goal(), a.proprio()), axis=-1)
             actions = np.stack([entrants[k].act(obs[:, k]) for k in range(2)], axis=1)
             ended = a.step(actions)
-            s = a.sim.state
-            grav = a.gravity_b()
-            for k in range(2):
-                traces[k].append(
-                    {
-                        "active": active.copy(),
-                        "fist_pos": s.fist_pos_w[:, k].copy(),
-                        "fist_vel": s.fist_vel_w[:, k].copy(),
-                        "fist_force": s.fist_force[:, k].copy(),
-                        "target_pos": s.torso_pos_w[:, 1 - k].copy(),
-                        "target_vel": s.torso_vel_w[:, 1 - k].copy(),
-                        "root_pos": s.qpos[:, k, :3].copy(),
-                        "root_quat": s.qpos[:, k, 3:7].copy(),
-                        "gravity_b": grav[:, k].copy(),
-                        "torque": s.torque[:, k].copy(),
-                    }
-                )
             new = active[ended.arena]
             outcome[ended.arena[new]] = ended.outcome[new]
+            for k in np.flatnonzero(new):
+                i = int(ended.arena[k])
+                records[i].red_fell = bool(ended.down[k, 0] or ended.out[k, 0])
             active[ended.arena] = False
+            s, grav = a.sim.state, a.gravity_b()
+            for i in np.flatnonzero(active):
+                records[i].append(s, grav, int(i))
             if not active.any():
                 break
     finally:
         a.close()
-    for k in range(2):
-        _tally(traces[k], tallies[k], outcome if k == 0 else -outcome)
+    return records, outcome
+
+
+def play(
+    red: Entrant, blue: Entrant, *, bouts: int, seed: int, arena: ArenaConfig, tallies: tuple[Tally, Tally]
+) -> np.ndarray:
+    """Play ``bouts`` bouts at once; (bouts,) outcomes (+1 red won, -1 blue won, 0 draw). Each robot's
+    figures are added to its tally."""
+    records, outcome = play_recorded(red, blue, bouts=bouts, seed=seed, arena=arena)
+    for record, result in zip(records, outcome, strict=True):
+        tallies[0].add(score(record, 0), int(result))
+        tallies[1].add(score(record, 1), -int(result))
     return outcome
-
-
-def _tally(trace: list[dict[str, np.ndarray]], tally: Tally, outcome: np.ndarray) -> None:
-    """Add one robot's bouts to its tally (steps while its bout was on)."""
-    stack = {key: np.stack([t[key] for t in trace]) for key in trace[0]}
-    for i in range(outcome.size):
-        on = stack["active"][:, i]
-        if not on.any():
-            continue
-        attempting = m.strike_attempts(
-            stack["fist_pos"][on, i],
-            stack["fist_vel"][on, i],
-            stack["target_pos"][on, i],
-            stack["target_vel"][on, i],
-        )
-        _, landed, tried = m.hit_efficiency(attempting, stack["fist_force"][on, i])
-        tally.hits += landed
-        tally.attempts += tried
-        tally.engaged += int(
-            m.engaged(stack["root_pos"][on, i], stack["root_quat"][on, i], stack["target_pos"][on, i]).sum()
-        )
-        g = stack["gravity_b"][on, i]
-        tally.bos_sum += float(np.exp(-np.sum((g - m.GRAVITY_W) ** 2, axis=-1)).sum())
-        tally.steps += int(on.sum())
-        tally.ts.append(m.torque_smoothness(stack["torque"][on, i]))
-        tally.bouts += 1
-        tally.score += (outcome[i] + 1) / 2
 
 
 def wilson(p: float, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -283,23 +266,6 @@ def _heatmap(result: TournamentResult, path: Path) -> None:
 
 def play_match(red: Entrant, blue: Entrant, *, seed: int = 1, arena: ArenaConfig | None = None) -> BoutRecord:
     """One bout between two entrants, recorded for :func:`~robostriker.strategy.render.render_bout`."""
-    cfg = dataclasses.replace(arena or ArenaConfig(), num_arenas=1, seed=seed, threads=1)
-    a = Arena(cfg, auto_reset=False)
-    record = BoutRecord([], [], [], [], [], [], [], [])
-    try:
-        for _ in range(a.max_steps):
-            obs = np.concatenate((a.goal(), a.proprio()), axis=-1)
-            actions = np.stack([e.act(obs[:, k]) for k, e in enumerate((red, blue))], axis=1)
-            ended = a.step(actions)
-            s = a.sim.state
-            record.qpos.append(s.qpos[0].copy())
-            record.fist_pos.append(s.fist_pos_w[0, 0].copy())
-            record.fist_force.append(s.fist_force[0, 0].copy())
-            record.other_fist_pos.append(s.fist_pos_w[0, 1].copy())
-            record.other_fist_force.append(s.fist_force[0, 1].copy())
-            if ended.arena.size:
-                record.fell = bool(ended.down[0, 0] or ended.out[0, 0])
-                break
-    finally:
-        a.close()
+    cfg = dataclasses.replace(arena or ArenaConfig(), threads=1)
+    [record], _ = play_recorded(red, blue, bouts=1, seed=seed, arena=cfg)
     return record

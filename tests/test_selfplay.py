@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from robostriker.cli.main import main
@@ -129,7 +130,11 @@ def test_a_match_between_two_runs_renders(warm: Path, tmp_path: Path) -> None:
 
     selfplay(config(warm, algo="naive-sp", iterations=1), tmp_path / "naive")
     record = play_match(load_entrant(tmp_path / "naive"), load_entrant(warm), arena=ArenaConfig(bout_s=0.2))
-    assert 1 <= len(record.qpos) <= 10 and len(record.other_fist_force) == len(record.qpos)
+    assert (
+        1 <= len(record) <= 10
+        and record.both_box
+        and np.asarray(record.fist_force).shape == (len(record), 2, 2)
+    )
     try:
         out = render_bout(record, tmp_path / "match.mp4", fps=50.0, ring_radius=2.5, width=320, height=240)
     except RenderUnavailable as exc:

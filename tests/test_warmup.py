@@ -204,9 +204,8 @@ def test_a_bout_renders_both_robots_the_ring_and_hits(skills: Path, tmp_path: Pa
     records, _ = play_bouts(run, bouts=1)
     # Only the first 10 steps, with a landed strike at step 3: a short video.
     record = records[0]
-    for name in ("qpos", "fist_pos", "fist_force"):
-        setattr(record, name, getattr(record, name)[:10])
-    record.fist_force[3] = np.array([0.0, 25.0])
+    record.truncate(10)
+    record.fist_force[3] = np.array([[0.0, 25.0], [0.0, 0.0]])
     try:
         out = render_bout(record, tmp_path / "bout.mp4", fps=50.0, ring_radius=2.5, width=320, height=240)
     except RenderUnavailable as exc:
