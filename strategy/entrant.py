@@ -10,20 +10,24 @@ fitted), once fitted. Two entrants may come from different skill exports.
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
+from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
 from robostriker.mocap.errors import InputError
 from robostriker.skills.latent.model import LatentSkillModel, normalise
+from robostriker.skills.ppo_config import PPOConfig, runner_dict
 from robostriker.skills.runlog import resolve_checkpoint
-from robostriker.strategy.arena import GOAL_DIM
-from robostriker.strategy.nfsp import MeanAverage, MixtureAverage
-from robostriker.strategy.warmup import CHECKPOINT_FORMAT, build, read_config
+from robostriker.strategy.arena import GOAL_DIM, PROPRIO_DIM
+from robostriker.strategy.nfsp import MeanAverage, MixtureAverage, make_average
+from robostriker.strategy.warmup import CHECKPOINT_FORMAT, check_skills, read_config
 
 
 @dataclass
@@ -66,6 +70,10 @@ def load_entrant(
 ) -> Entrant:
     """The entrant of a warm-up or self-play run folder (its newest checkpoint by default).
 
+    Only what plays is built: the actor from the run's PPO config and the checkpoint, the skills from their
+    export, and an LS-NFSP run's average policy. No arena, discriminator, reservoir or AMP data is made, so
+    an entrant loads in a fraction of a second and without the library release its skills came from.
+
     Raises:
         InputError: No such folder, not a Stage III run, or no checkpoint.
     """
@@ -75,33 +83,34 @@ def load_entrant(
     if _kind(run) == "selfplay":
         return _selfplay_entrant(run, checkpoint=checkpoint, name=name)
     cfg = read_config(run)
-    path = resolve_checkpoint(run, checkpoint)
-    import dataclasses
-
-    small = dataclasses.replace(
-        cfg,
-        env=dataclasses.replace(cfg.env, arena=dataclasses.replace(cfg.env.arena, num_arenas=1, threads=1)),
-    )
-    t = build(small)
-    try:
-        payload = torch.load(path, weights_only=False, map_location="cpu")
-        if payload.get("format") != CHECKPOINT_FORMAT:
-            raise InputError(f"not a warm-up checkpoint (format {payload.get('format')!r})", path=path)
-        t.alg.load(payload["alg"], None, strict=True)
-    finally:
-        t.env.close()
+    path = Path(resolve_checkpoint(run, checkpoint))
+    payload = torch.load(path, weights_only=False, map_location="cpu")
+    if payload.get("format") != CHECKPOINT_FORMAT:
+        raise InputError(f"not a warm-up checkpoint (format {payload.get('format')!r})", path=path)
+    skills, _ = check_skills(cfg.skills)
+    joint = cfg.env.joint_space
+    num_actions = 29 if joint else skills.cfg.latent_dim
     return Entrant(
         name=name or run.name,
         run=run,
-        checkpoint=Path(path),
-        policy=t.alg.get_policy().eval(),
-        skills=t.env.skills,
+        checkpoint=path,
+        policy=_actor(cfg.ppo, num_actions, payload["alg"]["actor_state_dict"]),
+        skills=None if joint else skills,
     )
 
 
-def _kind(run: Path) -> str:
-    import json
+def _actor(ppo: PPOConfig, num_actions: int, state: dict[str, Any]) -> torch.nn.Module:
+    """A run's PPO actor (rsl-rl-lib's model, as its trainer builds it), with the saved weights."""
+    cfg = runner_dict(ppo)
+    cls, kwargs = resolve_class(cfg["actor"])
+    x = torch.zeros(1, GOAL_DIM + PROPRIO_DIM)
+    obs = TensorDict({"actor": x, "critic": x}, batch_size=[1])
+    actor = cls(obs, cfg["obs_groups"], "actor", num_actions, **kwargs)
+    actor.load_state_dict(state, strict=True)
+    return actor.eval()
 
+
+def _kind(run: Path) -> str:
     try:
         return str(json.loads((run / "config.json").read_text()).get("kind", "tracker"))
     except (OSError, ValueError):
@@ -109,31 +118,30 @@ def _kind(run: Path) -> str:
 
 
 def _selfplay_entrant(run: Path, *, checkpoint: str | None, name: str | None) -> Entrant:
-    import dataclasses
-
     from robostriker.strategy.selfplay import CHECKPOINT_FORMAT as SELFPLAY_FORMAT
-    from robostriker.strategy.selfplay import build
     from robostriker.strategy.selfplay import read_config as read_selfplay_config
 
     cfg = read_selfplay_config(run)
-    arena = dataclasses.replace(cfg.env.arena, threads=1)
-    t = build(dataclasses.replace(cfg, num_envs=1, env=dataclasses.replace(cfg.env, arena=arena)))
-    for a in t.agents:
-        a.env.close()
-    path = resolve_checkpoint(run, checkpoint)
+    warm = read_config(cfg.warmup)
+    path = Path(resolve_checkpoint(run, checkpoint))
     payload = torch.load(path, weights_only=False, map_location="cpu")
     if payload.get("format") != SELFPLAY_FORMAT:
-        raise InputError(f"not a self-play checkpoint (format {payload.get('format')!r})", path=Path(path))
-    # Only the first agent's networks: the arenas of the run are not needed to play.
-    agent, saved = t.agents[0], payload["agents"][0]
-    agent.alg.load(saved["alg"], None, strict=True)
-    agent.average.load_state_dict(saved["average"])
-    average = agent.average.eval() if cfg.uses_average and saved["fitted"] else None
+        raise InputError(f"not a self-play checkpoint (format {payload.get('format')!r})", path=path)
+    skills, _ = check_skills(warm.skills)
+    joint = warm.env.joint_space
+    num_actions = 29 if joint else skills.cfg.latent_dim
+    # The first agent plays: its best response, or the average policy it fitted.
+    saved = payload["agents"][0]
+    average = None
+    if cfg.uses_average and saved["fitted"]:
+        average = make_average(cfg.average, GOAL_DIM + PROPRIO_DIM, num_actions)
+        average.load_state_dict(saved["average"])
+        average.eval()
     return Entrant(
         name=name or run.name,
         run=run,
-        checkpoint=Path(path),
-        policy=agent.alg.get_policy().eval(),
-        skills=t.skills,
+        checkpoint=path,
+        policy=_actor(warm.ppo, num_actions, saved["alg"]["actor_state_dict"]),
+        skills=None if joint else skills,
         average=average,
     )

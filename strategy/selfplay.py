@@ -54,7 +54,7 @@ from robostriker.skills.runlog import (
 )
 from robostriker.skills.train import policy_hash
 from robostriker.strategy.amp import AmpDiscriminator
-from robostriker.strategy.arena import GOAL_DIM
+from robostriker.strategy.arena import GOAL_DIM, PROPRIO_DIM
 from robostriker.strategy.nfsp import MeanAverage, MixtureAverage, ReservoirBuffer, fit_average, make_average
 from robostriker.strategy.selfplay_env import OpponentPolicy, SelfPlayEnv, SelfPlayEnvConfig
 from robostriker.strategy.warmup import CHECKPOINT_FORMAT as WARMUP_FORMAT
@@ -235,8 +235,8 @@ def build(cfg: SelfPlayTrainConfig) -> SelfPlayTrainer:
             Agent(
                 env=env,
                 alg=alg,
-                reservoir=ReservoirBuffer(cfg.reservoir, GOAL_DIM + 93 + d, seed=cfg.seed + k),
-                average=make_average(cfg.average, GOAL_DIM + 93, d),
+                reservoir=ReservoirBuffer(cfg.reservoir, GOAL_DIM + PROPRIO_DIM + d, seed=cfg.seed + k),
+                average=make_average(cfg.average, GOAL_DIM + PROPRIO_DIM, d),
             )
         )
     template = copy.deepcopy(agents[0].alg.get_policy()).eval()
@@ -372,7 +372,10 @@ def iteration(t: SelfPlayTrainer, it: int) -> dict[str, Any]:
         if cfg.uses_average and it % cfg.fit_every == 0 and agent.reservoir.size:
             items = torch.as_tensor(agent.reservoir.items(), dtype=torch.float32)
             losses = fit_average(
-                agent.average, items[:, : GOAL_DIM + 93], items[:, GOAL_DIM + 93 :], generator=t.gen
+                agent.average,
+                items[:, : GOAL_DIM + PROPRIO_DIM],
+                items[:, GOAL_DIM + PROPRIO_DIM :],
+                generator=t.gen,
             )
             agent.fitted = True
             loss = float(np.mean(losses[-10:]))

@@ -242,3 +242,42 @@ def test_a_tournament_of_two_copies_of_one_policy_is_even(
     assert "50% (" in (out / "winrate.md").read_text()
     assert (out / "metrics.csv").read_text().startswith("entrant,win_rate")
     assert main(["tournament", str(tmp_path / "a" / "run"), "-o", str(out)]) == 2
+
+
+def test_an_entrant_plays_the_trained_policy_and_needs_no_library(skills: Path, tmp_path: Path) -> None:
+    """The entrant's actor is built from the run's config and checkpoint alone: the same actions as the
+    trainer's own policy, and it loads where the skills' library release is not."""
+    import json
+
+    import torch
+
+    from robostriker.skills.runlog import resolve_checkpoint
+    from robostriker.strategy.entrant import load_entrant
+    from robostriker.strategy.warmup import build, read_config, warmup
+
+    run = tmp_path / "run"
+    warmup(small(skills, iterations=1), run)
+    t = build(read_config(run))
+    try:
+        payload = torch.load(resolve_checkpoint(run), weights_only=False, map_location="cpu")
+        t.alg.load(payload["alg"], None, strict=True)
+        obs = t.env.get_observations()
+        with torch.inference_mode():
+            expected = t.alg.get_policy().eval()(obs).numpy()
+    finally:
+        t.env.close()
+    # The run and its skills, moved where the library release does not exist.
+    moved = tmp_path / "elsewhere"
+    shutil.copytree(skills, moved / "skills")
+    meta = json.loads((moved / "skills" / "skills.json").read_text())
+    meta["library_release"]["library"] = str(tmp_path / "no_library")
+    (moved / "skills" / "skills.json").write_text(json.dumps(meta))
+    shutil.copytree(run, moved / "run")
+    cfg = json.loads((moved / "run" / "config.json").read_text())
+    cfg["warmup"]["skills"] = str(moved / "skills")
+    (moved / "run" / "config.json").write_text(json.dumps(cfg))
+    entrant = load_entrant(moved / "run")
+    with torch.inference_mode():
+        got = entrant.policy(obs).numpy()
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)
+    assert entrant.act(obs["actor"].numpy()).shape == (obs.batch_size[0], 29)
