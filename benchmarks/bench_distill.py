@@ -17,7 +17,8 @@ command, printed before it runs, and each long step continues where it stopped (
 Usage::
 
     python benchmarks/bench_distill.py prepare --out OUT [--punch-clip NPZ]
-    python benchmarks/bench_distill.py teachers --out OUT [--minutes 119] [--teacher punch_normal_001=RUN]
+    python benchmarks/bench_distill.py teachers --out OUT [--minutes 119] [--iterations 5000]
+        [--teacher punch_normal_001=RUN]
     python benchmarks/bench_distill.py students --out OUT [--iterations 1500]
         [--kinds gaussian power-spherical]
 """
@@ -90,7 +91,7 @@ def prepare(out: Path, punch_clip: Path | None) -> None:
     )
 
 
-def teachers(out: Path, minutes: float, given: dict[str, Path]) -> None:
+def teachers(out: Path, minutes: float, iterations: int, given: dict[str, Path]) -> None:
     for name in CLIPS:
         if name in given:
             print(f"# {name}: teacher {given[name]} (given)")
@@ -101,7 +102,7 @@ def teachers(out: Path, minutes: float, given: dict[str, Path]) -> None:
             cmd = [*RS, "train", "tracker", "--resume", str(run_dir)]
         else:
             cmd = [*RS, "train", "tracker", str(out / "lib"), "--version", "v1.0.0", "--clips", name]
-            cmd += ["-o", str(run_dir), "--iterations", "5000", *TRACKER_FLAGS]
+            cmd += ["-o", str(run_dir), "--iterations", str(iterations), *TRACKER_FLAGS]
         run(cmd, check=False, prefix=budget)
     (out / "teachers.json").write_text(
         json.dumps({n: str(given.get(n, out / "teachers" / n)) for n in CLIPS}, indent=2) + "\n"
@@ -190,6 +191,7 @@ def main() -> int:
     t = sub.add_parser("teachers")
     t.add_argument("--out", type=Path, required=True)
     t.add_argument("--minutes", type=float, default=119.0)
+    t.add_argument("--iterations", type=int, default=5000, help="iterations of each new teacher run")
     t.add_argument("--teacher", nargs="*", default=[], help="CLIP=RUN: an existing tracker run for a clip")
     s = sub.add_parser("students")
     s.add_argument("--out", type=Path, required=True)
@@ -211,7 +213,7 @@ def main() -> int:
                     f"error: --teacher: expected CLIP=RUN with CLIP one of {', '.join(CLIPS)}, got {pair!r}"
                 )
             given[name] = Path(path)
-        teachers(args.out, args.minutes, given)
+        teachers(args.out, args.minutes, args.iterations, given)
         return 0
     return students(args.out, args.iterations, args.kinds, args.envs)
 
