@@ -27,7 +27,7 @@ from robostriker.skills.ppo_config import PPOConfig, runner_dict
 from robostriker.skills.runlog import resolve_checkpoint
 from robostriker.strategy.arena import GOAL_DIM, PROPRIO_DIM
 from robostriker.strategy.nfsp import MeanAverage, MixtureAverage, make_average
-from robostriker.strategy.warmup import CHECKPOINT_FORMAT, check_skills, read_config
+from robostriker.strategy.warmup import CHECKPOINT_FORMAT, WarmupConfig, check_skills, read_config
 
 
 @dataclass
@@ -83,20 +83,32 @@ def load_entrant(
     if _kind(run) == "selfplay":
         return _selfplay_entrant(run, checkpoint=checkpoint, name=name)
     cfg = read_config(run)
-    path = Path(resolve_checkpoint(run, checkpoint))
-    payload = torch.load(path, weights_only=False, map_location="cpu")
-    if payload.get("format") != CHECKPOINT_FORMAT:
-        raise InputError(f"not a warm-up checkpoint (format {payload.get('format')!r})", path=path)
-    skills, _ = check_skills(cfg.skills)
-    joint = cfg.env.joint_space
-    num_actions = 29 if joint else skills.cfg.latent_dim
+    path, payload = _checkpoint(run, checkpoint, CHECKPOINT_FORMAT, "warm-up")
+    skills, num_actions = _low_level(cfg)
     return Entrant(
         name=name or run.name,
         run=run,
         checkpoint=path,
         policy=_actor(cfg.ppo, num_actions, payload["alg"]["actor_state_dict"]),
-        skills=None if joint else skills,
+        skills=skills,
     )
+
+
+def _checkpoint(run: Path, checkpoint: str | None, fmt: str, kind: str) -> tuple[Path, dict[str, Any]]:
+    """The checkpoint file of a run (its newest by default) and its contents, checked to be ``fmt``."""
+    path = Path(resolve_checkpoint(run, checkpoint))
+    payload = torch.load(path, weights_only=False, map_location="cpu")
+    if payload.get("format") != fmt:
+        raise InputError(f"not a {kind} checkpoint (format {payload.get('format')!r})", path=path)
+    return path, payload
+
+
+def _low_level(warm: WarmupConfig) -> tuple[LatentSkillModel | None, int]:
+    """The skills a warm-up run acts through (None for a joint-space run) and its action size."""
+    skills, _ = check_skills(warm.skills)
+    if warm.env.joint_space:
+        return None, 29
+    return skills, skills.cfg.latent_dim
 
 
 def _actor(ppo: PPOConfig, num_actions: int, state: dict[str, Any]) -> torch.nn.Module:
@@ -123,13 +135,8 @@ def _selfplay_entrant(run: Path, *, checkpoint: str | None, name: str | None) ->
 
     cfg = read_selfplay_config(run)
     warm = read_config(cfg.warmup)
-    path = Path(resolve_checkpoint(run, checkpoint))
-    payload = torch.load(path, weights_only=False, map_location="cpu")
-    if payload.get("format") != SELFPLAY_FORMAT:
-        raise InputError(f"not a self-play checkpoint (format {payload.get('format')!r})", path=path)
-    skills, _ = check_skills(warm.skills)
-    joint = warm.env.joint_space
-    num_actions = 29 if joint else skills.cfg.latent_dim
+    path, payload = _checkpoint(run, checkpoint, SELFPLAY_FORMAT, "self-play")
+    skills, num_actions = _low_level(warm)
     # The first agent plays: its best response, or the average policy it fitted.
     saved = payload["agents"][0]
     average = None
@@ -142,6 +149,6 @@ def _selfplay_entrant(run: Path, *, checkpoint: str | None, name: str | None) ->
         run=run,
         checkpoint=path,
         policy=_actor(warm.ppo, num_actions, saved["alg"]["actor_state_dict"]),
-        skills=None if joint else skills,
+        skills=skills,
         average=average,
     )
