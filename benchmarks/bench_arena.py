@@ -5,7 +5,7 @@ Two figures for the same N two-robot arenas, the same start states and the same 
 
 - **raw**: ``mj_step(model, data, 4)`` over the arenas' ``MjData`` in a plain loop, controls held at the
   standing pose;
-- **arena**: a full control step of :class:`~robostriker.strategy.arena.Arena` as a trainer runs it:
+- **arena**: a full control step of :class:`~robostriker.strategy.arena.arena.Arena` as a trainer runs it:
   both robots' codes through the Stage II decoder (a model of the default shape, weights as
   initialised: its speed does not depend on them), the physics, the gathered state with the strike forces
   and floor contacts, both robots' observations (proprioception and ``s_goal``) and both robots' task
@@ -29,8 +29,8 @@ import numpy as np
 import torch
 
 from robostriker.skills.latent.model import LatentConfig, LatentSkillModel
-from robostriker.strategy.arena import PROPRIO_DIM, Arena, ArenaConfig
-from robostriker.strategy.rewards import StrikeState, task_reward
+from robostriker.strategy.arena.arena import PROPRIO_DIM, Arena, ArenaConfig
+from robostriker.strategy.warmup.rewards import StrikeState, task_reward
 
 
 def raw(arena: Arena, steps: int) -> float:

@@ -1,9 +1,10 @@
 """Exploitability of self-play methods on the induced latent game, whose answer is known.
 
-The game (:mod:`robostriker.strategy.latent_game`): both players pick codes on S^{d-1}, the row player
-receives ``x^T A y`` with ``A`` a random rotation; its equilibria are the zero-mean strategies and the
-exploitability (NashConv) of a strategy pair is ``||A E[y]|| + ||A^T E[x]||``, 2 for any pure pair. The
-same self-play code as for boxing (:mod:`robostriker.strategy.nfsp`) runs on it with pure
+The game (:mod:`robostriker.strategy.selfplay.latent_game`): both players pick codes on
+S^{d-1}, the row player receives ``x^T A y`` with ``A`` a random rotation; its equilibria are the
+zero-mean strategies and the exploitability (NashConv) of a strategy pair is
+``||A E[y]|| + ||A^T E[x]||``, 2 for any pure pair. The same self-play code as for boxing
+(:mod:`robostriker.strategy.selfplay.nfsp`) runs on it with pure
 best-response learners (projected gradient ascent), and each method's output strategy is scored:
 
 - LS-NFSP with the distributional average (a Power Spherical mixture fitted by maximum likelihood);
@@ -24,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from robostriker.strategy.latent_game import LatentGame, SphereLearner
-from robostriker.strategy.nfsp import SelfPlay, SelfPlayConfig
+from robostriker.strategy.selfplay.latent_game import LatentGame, SphereLearner
+from robostriker.strategy.selfplay.nfsp import SelfPlay, SelfPlayConfig
 
 METHODS = (
     ("LS-NFSP, mixture average", "ls-nfsp", "mixture"),

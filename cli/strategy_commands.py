@@ -42,7 +42,7 @@ class TrainWarmup:
         import dataclasses
 
         from robostriker.mocap.errors import InputError
-        from robostriker.strategy.warmup import WarmupConfig, warmup
+        from robostriker.strategy.warmup.train import WarmupConfig, warmup
 
         if self.resume is not None:
             last = warmup(
@@ -98,7 +98,7 @@ class EvalWarmup:
 
     def run(self) -> int:
         from robostriker.cli.render import key_values, to_text
-        from robostriker.strategy.evaluate import evaluate_warmup
+        from robostriker.strategy.bouts.evaluate import evaluate_warmup
 
         result = evaluate_warmup(
             self.run_dir,
@@ -139,16 +139,16 @@ class Bout:
 
     def run(self) -> int:
         from robostriker.mocap.errors import InputError
-        from robostriker.strategy.arena import ArenaConfig
-        from robostriker.strategy.evaluate import play_bouts
-        from robostriker.strategy.render import render_bout
-        from robostriker.strategy.warmup import read_config
+        from robostriker.strategy.arena.arena import ArenaConfig
+        from robostriker.strategy.bouts.evaluate import play_bouts
+        from robostriker.strategy.bouts.render import render_bout
+        from robostriker.strategy.warmup.train import read_config
 
         if len(self.runs) not in (1, 2):
             raise InputError(f"bout: expected one or two runs, got {len(self.runs)}")
         if len(self.runs) == 2:
-            from robostriker.strategy.entrant import load_entrant
-            from robostriker.strategy.tournament import play_match
+            from robostriker.strategy.bouts.entrant import load_entrant
+            from robostriker.strategy.bouts.tournament import play_match
 
             arena = ArenaConfig()
             record = play_match(
@@ -190,8 +190,8 @@ class Tournament:
 
     def run(self) -> int:
         from robostriker.mocap.errors import InputError
-        from robostriker.strategy.entrant import load_entrant
-        from robostriker.strategy.tournament import tournament, write_tournament
+        from robostriker.strategy.bouts.entrant import load_entrant
+        from robostriker.strategy.bouts.tournament import tournament, write_tournament
 
         if len(self.runs) < 2:
             raise InputError(f"tournament: expected at least two runs, got {len(self.runs)}")
@@ -235,7 +235,7 @@ class TrainSelfplay:
         import dataclasses
 
         from robostriker.mocap.errors import InputError
-        from robostriker.strategy.selfplay import SelfPlayTrainConfig, selfplay
+        from robostriker.strategy.selfplay.train import SelfPlayTrainConfig, selfplay
 
         if self.resume is not None:
             last = selfplay(None, self.resume, resume=True, iterations=self.iterations)

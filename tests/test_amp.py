@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from robostriker.strategy.amp import (
+from robostriker.strategy.warmup.amp import (
     TRANSITION_DIM,
     AmpConfig,
     AmpDiscriminator,

@@ -12,8 +12,8 @@ import pytest
 from robostriker.retarget.robot import g1_constants as c
 from robostriker.retarget.robot import g1_model
 from robostriker.strategy import metrics as m
-from robostriker.strategy.arena_scene import BLUE, RED, arena_model, robot_slices
-from robostriker.strategy.contacts import force_on, strike_forces
+from robostriker.strategy.arena.contacts import force_on, strike_forces
+from robostriker.strategy.arena.scene import BLUE, RED, arena_model, robot_slices
 
 
 def standing(
@@ -146,7 +146,7 @@ def test_engagement_rate_bos_torque_smoothness_and_win_rate_on_known_values() ->
 
 
 def _arena(**kw: object):  # type: ignore[no-untyped-def]
-    from robostriker.strategy.arena import Arena, ArenaConfig
+    from robostriker.strategy.arena.arena import Arena, ArenaConfig
 
     return Arena(ArenaConfig(num_arenas=2, threads=1, **kw))  # type: ignore[arg-type]
 
@@ -208,7 +208,7 @@ def test_latent_steps_go_through_the_decoder() -> None:
     import torch
 
     from robostriker.skills.latent.model import LatentConfig, LatentSkillModel
-    from robostriker.strategy.arena import Arena, ArenaConfig
+    from robostriker.strategy.arena.arena import Arena, ArenaConfig
 
     model = LatentSkillModel(
         encoder_obs_dim=10, proprio_dim=93, num_actions=29, cfg=LatentConfig(decoder_dims=(16,))
@@ -230,8 +230,8 @@ def test_the_pettingzoo_env_passes_the_parallel_api_test() -> None:
     from pettingzoo.test import parallel_api_test
 
     from robostriker.skills.latent.model import LatentConfig, LatentSkillModel
-    from robostriker.strategy.arena import ArenaConfig
-    from robostriker.strategy.pettingzoo_env import BoxingParallelEnv
+    from robostriker.strategy.arena.arena import ArenaConfig
+    from robostriker.strategy.arena.pettingzoo_env import BoxingParallelEnv
 
     model = LatentSkillModel(
         encoder_obs_dim=10, proprio_dim=93, num_actions=29, cfg=LatentConfig(decoder_dims=(16,))

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from robostriker.strategy.bouts import BoutRecord, score
+from robostriker.strategy.bouts.record import BoutRecord, score
 
 T = 6
 

@@ -1,5 +1,6 @@
-"""The package layout stays true: imports run one way, mocap -> retarget -> skills -> strategy, and inside
-``retarget`` from the robot model up to the report (see ``retarget/__init__.py``).
+"""The package layout stays true: imports run one way, mocap -> retarget -> skills -> strategy, inside
+``retarget`` from the robot model up to the report (see ``retarget/__init__.py``), and inside ``strategy``
+from the arena up to the bouts (see ``strategy/__init__.py``).
 
 Every import of every module is read with ``ast`` (those inside functions and ``TYPE_CHECKING`` blocks
 too), resolved to the module it names and checked against :data:`ALLOWED`. A failure lists each back edge
@@ -31,17 +32,27 @@ ALLOWED: dict[str, set[str]] = {
 }
 _RETARGET_ALL = {"data", "mocap", *(k for k in ALLOWED if k.startswith("retarget"))}
 ALLOWED["skills"] = _RETARGET_ALL
+_STRATEGY_BELOW = _RETARGET_ALL | {"skills", "strategy"}
 ALLOWED["strategy"] = _RETARGET_ALL | {"skills"}
-ALLOWED["cli"] = _RETARGET_ALL | {"skills", "strategy"}
+ALLOWED["strategy.arena"] = _STRATEGY_BELOW
+ALLOWED["strategy.warmup"] = _STRATEGY_BELOW | {"strategy.arena"}
+ALLOWED["strategy.selfplay"] = _STRATEGY_BELOW | {"strategy.arena", "strategy.warmup"}
+ALLOWED["strategy.bouts"] = _STRATEGY_BELOW | {"strategy.arena", "strategy.warmup", "strategy.selfplay"}
+_STRATEGY_ALL = {k for k in ALLOWED if k.startswith("strategy")}
+ALLOWED["cli"] = _RETARGET_ALL | {"skills"} | _STRATEGY_ALL
 
-RETARGET_SUBPACKAGES = {k.split(".")[1] for k in ALLOWED if k.startswith("retarget.")}
+#: Folders whose subpackages are layers of their own.
+SUBPACKAGES = {
+    top: {k.split(".")[1] for k in ALLOWED if k.startswith(f"{top}.")} for top in ("retarget", "strategy")
+}
 
 
 def layer(module: str) -> str:
-    """The layer of a ``robostriker.*`` module name: its folder, and for ``retarget`` its subpackage."""
+    """The layer of a ``robostriker.*`` module name: its folder, and for ``retarget`` and ``strategy`` its
+    subpackage."""
     parts = module.split(".")[1:]
-    if parts[0] == "retarget" and len(parts) > 1 and parts[1] in RETARGET_SUBPACKAGES:
-        return f"retarget.{parts[1]}"
+    if parts[0] in SUBPACKAGES and len(parts) > 1 and parts[1] in SUBPACKAGES[parts[0]]:
+        return f"{parts[0]}.{parts[1]}"
     return parts[0]
 
 
@@ -144,6 +155,10 @@ def test_the_tree_imports_one_way() -> None:
         ("robostriker.retarget.robot.g1_model", "from ..report import render"),
         # mocap importing retarget through the package: `from robostriker.retarget import clip`.
         ("robostriker.mocap.bvh", "from robostriker.retarget import clip"),
+        # The arena reaching up into the warm-up's rewards.
+        ("robostriker.strategy.arena.sim", "from robostriker.strategy.warmup.rewards import task_reward"),
+        # The warm-up reaching into self-play.
+        ("robostriker.strategy.warmup.env", "from robostriker.strategy.selfplay import nfsp"),
     ],
 )
 def test_a_back_edge_added_on_purpose_is_caught(module: str, source: str) -> None:
@@ -158,16 +173,22 @@ def test_allowed_edges_pass() -> None:
         ("robostriker.retarget.report.site", "from robostriker.retarget.library.store import Library"),
         ("robostriker.skills.env", "from robostriker.retarget.robot import g1_constants as c"),
         ("robostriker.retarget.ik.run", "from . import pipeline"),
+        (
+            "robostriker.strategy.selfplay.env",
+            "from robostriker.strategy.warmup.rewards import TaskRewardConfig",
+        ),
+        ("robostriker.strategy.bouts.render", "from robostriker.strategy import metrics as m"),
     ]:
         edges = [Edge("x.py", line, module, imported) for line, imported in imports(source, module=module)]
         assert edges and not back_edges(edges), source
 
 
-def test_retarget_top_is_small_and_each_subpackage_says_what_it_may_import() -> None:
-    top = sorted(p.name for p in (REPO / "retarget").glob("*.py"))
+@pytest.mark.parametrize("folder", ["retarget", "strategy"])
+def test_a_layered_folder_has_a_small_top_and_each_subpackage_says_what_it_may_import(folder: str) -> None:
+    top = sorted(p.name for p in (REPO / folder).glob("*.py"))
     assert len(top) <= 15, top
-    subpackages = {p.parent.name for p in (REPO / "retarget").glob("*/__init__.py")}
-    assert subpackages == RETARGET_SUBPACKAGES
+    subpackages = {p.parent.name for p in (REPO / folder).glob("*/__init__.py")}
+    assert subpackages == SUBPACKAGES[folder]
     for name in subpackages:
-        doc = ast.get_docstring(ast.parse((REPO / "retarget" / name / "__init__.py").read_text()))
+        doc = ast.get_docstring(ast.parse((REPO / folder / name / "__init__.py").read_text()))
         assert doc and "May import" in doc, name

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from robostriker.strategy.latent_game import LatentGame, SphereLearner, normalise
-from robostriker.strategy.nfsp import (
+from robostriker.strategy.selfplay.latent_game import LatentGame, SphereLearner, normalise
+from robostriker.strategy.selfplay.nfsp import (
     MeanAverage,
     MixtureAverage,
     ReservoirBuffer,

@@ -23,7 +23,7 @@ from test_warmup import skills, small  # noqa: F401 (the module fixture is used 
 
 @pytest.fixture(scope="module")
 def warm(skills: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:  # noqa: F811
-    from robostriker.strategy.warmup import warmup
+    from robostriker.strategy.warmup.train import warmup
 
     run = tmp_path_factory.mktemp("selfplay") / "warm"
     warmup(small(skills, iterations=1), run)
@@ -31,9 +31,9 @@ def warm(skills: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:  # noq
 
 
 def config(warm: Path, **kw: object):  # type: ignore[no-untyped-def]
-    from robostriker.strategy.arena import ArenaConfig
-    from robostriker.strategy.selfplay import SelfPlayTrainConfig
-    from robostriker.strategy.selfplay_env import SelfPlayEnvConfig
+    from robostriker.strategy.arena.arena import ArenaConfig
+    from robostriker.strategy.selfplay.env import SelfPlayEnvConfig
+    from robostriker.strategy.selfplay.train import SelfPlayTrainConfig
 
     base = SelfPlayTrainConfig(
         warmup=str(warm),
@@ -52,7 +52,7 @@ def config(warm: Path, **kw: object):  # type: ignore[no-untyped-def]
     "algo", ["ls-nfsp", "naive-sp", "fictitious-sp", "ppo-only", "ls-nfsp-no-amp", "no-warmup"]
 )
 def test_every_method_runs_and_records_both_agents(algo: str, warm: Path, tmp_path: Path) -> None:
-    from robostriker.strategy.selfplay import selfplay
+    from robostriker.strategy.selfplay.train import selfplay
 
     selfplay(config(warm, algo=algo), tmp_path / "run")
     rows = read_metrics(tmp_path / "run")
@@ -63,11 +63,11 @@ def test_every_method_runs_and_records_both_agents(algo: str, warm: Path, tmp_pa
 
 
 def test_resume_after_kill_9_repeats_the_next_iteration_exactly(warm: Path, tmp_path: Path) -> None:
-    from robostriker.strategy.selfplay import selfplay
+    from robostriker.strategy.selfplay.train import selfplay
 
     script = (
         f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); from test_selfplay import config; "
-        "from robostriker.strategy.selfplay import selfplay; "
+        "from robostriker.strategy.selfplay.train import selfplay; "
         "from pathlib import Path; "
         f"selfplay(config(Path({str(warm)!r}), iterations=6, save_every=2), sys.argv[1])"
     )
@@ -108,9 +108,9 @@ def test_joint_space_needs_a_joint_space_warmup_and_says_so(
 
 
 def test_a_selfplay_run_enters_a_tournament_with_its_average_policy(warm: Path, tmp_path: Path) -> None:
-    from robostriker.strategy.entrant import load_entrant
-    from robostriker.strategy.selfplay import selfplay
-    from robostriker.strategy.tournament import tournament
+    from robostriker.strategy.bouts.entrant import load_entrant
+    from robostriker.strategy.bouts.tournament import tournament
+    from robostriker.strategy.selfplay.train import selfplay
 
     selfplay(config(warm), tmp_path / "nfsp")
     entrant = load_entrant(tmp_path / "nfsp")
@@ -122,11 +122,11 @@ def test_a_selfplay_run_enters_a_tournament_with_its_average_policy(warm: Path, 
 
 def test_a_match_between_two_runs_renders(warm: Path, tmp_path: Path) -> None:
     from robostriker.retarget.report.render import RenderUnavailable
-    from robostriker.strategy.arena import ArenaConfig
-    from robostriker.strategy.entrant import load_entrant
-    from robostriker.strategy.render import render_bout
-    from robostriker.strategy.selfplay import selfplay
-    from robostriker.strategy.tournament import play_match
+    from robostriker.strategy.arena.arena import ArenaConfig
+    from robostriker.strategy.bouts.entrant import load_entrant
+    from robostriker.strategy.bouts.render import render_bout
+    from robostriker.strategy.bouts.tournament import play_match
+    from robostriker.strategy.selfplay.train import selfplay
 
     selfplay(config(warm, algo="naive-sp", iterations=1), tmp_path / "naive")
     record = play_match(load_entrant(tmp_path / "naive"), load_entrant(warm), arena=ArenaConfig(bout_s=0.2))

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from robostriker.strategy.rewards import StrikeState, TaskRewardConfig, task_reward, task_terms
+from robostriker.strategy.warmup.rewards import StrikeState, TaskRewardConfig, task_reward, task_terms
 
 
 def state(
@@ -91,7 +91,7 @@ def _pair(*, dealt: float = 0.0, taken: float = 0.0, their_speed: float = 0.0): 
 
 
 def _terms(me, them, **kw):  # type: ignore[no-untyped-def]
-    from robostriker.strategy.competitive import competitive_terms
+    from robostriker.strategy.selfplay.competitive import competitive_terms
 
     base = {
         "torso_force": np.array([kw.pop("torso_force", 0.0)]),
@@ -132,7 +132,7 @@ def test_the_terminal_outcome_rewards_the_robot_left_standing(kw: dict[str, obje
 
 
 def test_the_competitive_reward_is_the_weighted_sum() -> None:
-    from robostriker.strategy.competitive import competitive_reward
+    from robostriker.strategy.selfplay.competitive import competitive_reward
 
     me, them = _pair(dealt=50.0, taken=5.0, their_speed=2.0)
     total, weighted = competitive_reward(

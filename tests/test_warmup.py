@@ -49,9 +49,9 @@ def skills(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def small(skills: Path, **kw: object):  # type: ignore[no-untyped-def]
     from robostriker.skills.ppo_config import PPOConfig
-    from robostriker.strategy.arena import ArenaConfig
-    from robostriker.strategy.warmup import WarmupConfig
-    from robostriker.strategy.warmup_env import WarmupEnvConfig
+    from robostriker.strategy.arena.arena import ArenaConfig
+    from robostriker.strategy.warmup.env import WarmupEnvConfig
+    from robostriker.strategy.warmup.train import WarmupConfig
 
     base = WarmupConfig(
         skills=str(skills),
@@ -77,7 +77,7 @@ def test_the_task_is_phased_in_after_a_style_only_start(skills: Path) -> None:
 
 
 def test_an_episode_ends_as_a_failure_when_the_learner_falls(skills: Path) -> None:
-    from robostriker.strategy.warmup import build
+    from robostriker.strategy.warmup.train import build
 
     t = build(small(skills))
     env = t.env
@@ -101,12 +101,12 @@ def _cli(*args: str) -> list[str]:
 
 
 def test_resume_after_kill_9_repeats_the_next_iteration_exactly(skills: Path, tmp_path: Path) -> None:
-    from robostriker.strategy.warmup import warmup
+    from robostriker.strategy.warmup.train import warmup
 
     # The CLI's defaults are the benchmark's; this small run goes through the library API in a subprocess.
     script = (
         f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); from test_warmup import small; "
-        "from robostriker.strategy.warmup import warmup; "
+        "from robostriker.strategy.warmup.train import warmup; "
         f"warmup(small({str(skills)!r}, iterations=6, save_every=2), sys.argv[1])"
     )
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
@@ -165,7 +165,7 @@ def test_a_skills_folder_of_another_robot_or_latent_size_is_a_one_line_error(
 
 
 def test_the_29_dof_baseline_acts_on_joints(skills: Path, tmp_path: Path) -> None:
-    from robostriker.strategy.warmup import build
+    from robostriker.strategy.warmup.train import build
 
     cfg = small(skills)
     t = build(dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, joint_space=True)))
@@ -180,7 +180,7 @@ def test_the_29_dof_baseline_acts_on_joints(skills: Path, tmp_path: Path) -> Non
 def test_eval_warmup_scores_bouts_with_the_boxing_metrics(
     skills: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from robostriker.strategy.warmup import warmup
+    from robostriker.strategy.warmup.train import warmup
 
     run = tmp_path / "run"
     warmup(small(skills), run)
@@ -195,9 +195,9 @@ def test_eval_warmup_scores_bouts_with_the_boxing_metrics(
 
 def test_a_bout_renders_both_robots_the_ring_and_hits(skills: Path, tmp_path: Path) -> None:
     from robostriker.retarget.report.render import RenderUnavailable
-    from robostriker.strategy.evaluate import play_bouts
-    from robostriker.strategy.render import render_bout
-    from robostriker.strategy.warmup import warmup
+    from robostriker.strategy.bouts.evaluate import play_bouts
+    from robostriker.strategy.bouts.render import render_bout
+    from robostriker.strategy.warmup.train import warmup
 
     run = tmp_path / "run"
     warmup(small(skills, iterations=1), run)
@@ -216,7 +216,7 @@ def test_a_bout_renders_both_robots_the_ring_and_hits(skills: Path, tmp_path: Pa
 def test_a_tournament_of_two_copies_of_one_policy_is_even(
     skills: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from robostriker.strategy.warmup import warmup
+    from robostriker.strategy.warmup.train import warmup
 
     warmup(small(skills, iterations=1), tmp_path / "a" / "run")
     shutil.copytree(tmp_path / "a" / "run", tmp_path / "b" / "run")
@@ -252,8 +252,8 @@ def test_an_entrant_plays_the_trained_policy_and_needs_no_library(skills: Path, 
     import torch
 
     from robostriker.skills.runlog import resolve_checkpoint
-    from robostriker.strategy.entrant import load_entrant
-    from robostriker.strategy.warmup import build, read_config, warmup
+    from robostriker.strategy.bouts.entrant import load_entrant
+    from robostriker.strategy.warmup.train import build, read_config, warmup
 
     run = tmp_path / "run"
     warmup(small(skills, iterations=1), run)

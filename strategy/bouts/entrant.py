@@ -25,9 +25,9 @@ from robostriker.mocap.errors import InputError
 from robostriker.skills.latent.model import LatentSkillModel, normalise
 from robostriker.skills.ppo_config import PPOConfig, runner_dict
 from robostriker.skills.runlog import resolve_checkpoint
-from robostriker.strategy.arena import GOAL_DIM, PROPRIO_DIM
-from robostriker.strategy.nfsp import MeanAverage, MixtureAverage, make_average
-from robostriker.strategy.warmup import CHECKPOINT_FORMAT, WarmupConfig, check_skills, read_config
+from robostriker.strategy.arena.arena import GOAL_DIM, PROPRIO_DIM
+from robostriker.strategy.selfplay.nfsp import MeanAverage, MixtureAverage, make_average
+from robostriker.strategy.warmup.train import CHECKPOINT_FORMAT, WarmupConfig, check_skills, read_config
 
 
 @dataclass
@@ -130,8 +130,8 @@ def _kind(run: Path) -> str:
 
 
 def _selfplay_entrant(run: Path, *, checkpoint: str | None, name: str | None) -> Entrant:
-    from robostriker.strategy.selfplay import CHECKPOINT_FORMAT as SELFPLAY_FORMAT
-    from robostriker.strategy.selfplay import read_config as read_selfplay_config
+    from robostriker.strategy.selfplay.train import CHECKPOINT_FORMAT as SELFPLAY_FORMAT
+    from robostriker.strategy.selfplay.train import read_config as read_selfplay_config
 
     cfg = read_selfplay_config(run)
     warm = read_config(cfg.warmup)

@@ -4,12 +4,12 @@ The learner acts through the frozen Stage II model with a **residual** over its 
 action ``dz`` (``latent_dim`` values) gives the code ``z = normalise(dz + z_p)``, ``z_p`` the prior's mode
 at the robot's proprioception, and the decoder turns ``z`` into joint targets. (``joint_space=True`` is
 the 29-DoF baseline: the action is the joint action itself.) The opponent is welded standing at the
-centre of the ring (:func:`~robostriker.strategy.arena_scene.arena_spec`) and registers every contact.
+centre of the ring (:func:`~robostriker.strategy.arena.scene.arena_spec`) and registers every contact.
 
 Observations: the goal observation ``s_goal`` (12) then the proprioception (93), for the actor and the
 critic alike. Reward per step: ``lambda (w_task r_task + w_style r_style) + (1 - lambda) r_style``, times the
-control period as in the tracker, with ``r_task`` the task reward of :mod:`~robostriker.strategy.rewards`
-and ``r_style`` the discriminator's (:mod:`~robostriker.strategy.amp`). ``lambda``, set by the trainer
+control period as in the tracker, with ``r_task`` the task reward of :mod:`~.rewards`
+and ``r_style`` the discriminator's (:mod:`~.amp`). ``lambda``, set by the trainer
 (:meth:`WarmupEnv.set_task_share`), phases the task in after a style-only start. An episode ends when the
 red robot goes down or leaves the ring (a failure), or at the time limit.
 """
@@ -25,9 +25,9 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from robostriker.skills.latent.model import LatentSkillModel, normalise
-from robostriker.strategy.amp import AmpDiscriminator, amp_observation
-from robostriker.strategy.arena import GOAL_DIM, Arena, ArenaConfig
-from robostriker.strategy.rewards import StrikeState, TaskRewardConfig, task_reward
+from robostriker.strategy.arena.arena import GOAL_DIM, Arena, ArenaConfig
+from robostriker.strategy.warmup.amp import AmpDiscriminator, amp_observation
+from robostriker.strategy.warmup.rewards import StrikeState, TaskRewardConfig, task_reward
 
 
 @dataclass(frozen=True)

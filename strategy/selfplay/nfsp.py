@@ -13,7 +13,7 @@ of past snapshots; its strategy is that population, with no average network).
 
 A game offers, per player, a :class:`Learner` (its ``act`` draws actions of the current best response,
 its ``update`` takes one learning step against an opponent given as a sampler of actions). The induced
-latent game (:mod:`~robostriker.strategy.latent_game`) is one; the boxing arena is another.
+latent game (:mod:`~robostriker.strategy.selfplay.latent_game`) is one; the boxing arena is another.
 
 Average policies (:class:`MeanAverage`, :class:`MixtureAverage`):
 

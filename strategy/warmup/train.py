@@ -1,7 +1,7 @@
 """Training the warm-up (``robostriker train warmup``): PPO from rsl-rl-lib on the residual latent policy,
 with the AMP discriminator trained beside it, and checkpoints that resume bit for bit.
 
-Each iteration collects ``num_steps_per_env`` steps of every arena (:class:`~.warmup_env.WarmupEnv`),
+Each iteration collects ``num_steps_per_env`` steps of every arena (:class:`~.env.WarmupEnv`),
 updates the policy with PPO, then the discriminator on the rollout's transitions (fake) against as many
 transitions drawn from the skills' library release (real). The reward schedule (:func:`task_share`):
 style only for ``style_only_iterations``, then the task phased in linearly over ``phase_in_iterations``
@@ -47,9 +47,9 @@ from robostriker.skills.runlog import (
     run_iterations,
 )
 from robostriker.skills.train import policy_hash
-from robostriker.strategy.amp import AmpConfig, AmpDiscriminator, reference_transitions
-from robostriker.strategy.arena import PROPRIO_TERMS
-from robostriker.strategy.warmup_env import WarmupEnv, WarmupEnvConfig
+from robostriker.strategy.arena.arena import PROPRIO_TERMS
+from robostriker.strategy.warmup.amp import AmpConfig, AmpDiscriminator, reference_transitions
+from robostriker.strategy.warmup.env import WarmupEnv, WarmupEnvConfig
 
 logger = logging.getLogger(__name__)
 

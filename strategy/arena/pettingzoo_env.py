@@ -1,7 +1,7 @@
 """The boxing arena as a PettingZoo ``ParallelEnv``: two agents acting through latent codes, one bout.
 
 For users who bring their own multi-agent learners; the project's own trainers use the batched
-:class:`~robostriker.strategy.arena.Arena` directly. Agents ``"red"`` and ``"blue"``:
+:class:`~robostriker.strategy.arena.arena.Arena` directly. Agents ``"red"`` and ``"blue"``:
 
 - **action**: a code ``z`` (``latent_dim`` values; the decoder normalises it onto the sphere);
 - **observation**: the agent's proprioception (93 values) then its goal observation ``s_goal`` (12);
@@ -22,7 +22,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from robostriker.skills.latent.model import LatentSkillModel
-from robostriker.strategy.arena import GOAL_DIM, PROPRIO_DIM, Arena, ArenaConfig
+from robostriker.strategy.arena.arena import GOAL_DIM, PROPRIO_DIM, Arena, ArenaConfig
 
 AGENTS = ("red", "blue")
 

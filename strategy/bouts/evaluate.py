@@ -5,8 +5,8 @@ Every arena plays one bout with the policy's mean action, from the run's own sta
 until the learner goes down or leaves the ring, or to the time limit. Reported over all bouts: the share
 without a fall, hit efficiency (landed strikes over attempts), engagement rate, base orientation
 stability over the steps before a fall, torque smoothness, and the mean bout length. The trajectories can
-be kept for rendering (:func:`~robostriker.strategy.render.render_bout`); recording and counting are
-:mod:`~robostriker.strategy.bouts`', shared with the tournament.
+be kept for rendering (:func:`~robostriker.strategy.bouts.render.render_bout`); recording and counting are
+:mod:`~robostriker.strategy.bouts.record`', shared with the tournament.
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ import torch
 
 from robostriker.mocap.errors import InputError
 from robostriker.skills.runlog import resolve_checkpoint
-from robostriker.strategy.bouts import BoutRecord, score
-from robostriker.strategy.warmup import CHECKPOINT_FORMAT, build, read_config
+from robostriker.strategy.bouts.record import BoutRecord, score
+from robostriker.strategy.warmup.train import CHECKPOINT_FORMAT, build, read_config
 
 logger = logging.getLogger(__name__)
 

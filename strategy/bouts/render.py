@@ -18,8 +18,8 @@ import mujoco
 import numpy as np
 
 from robostriker.retarget.report.render import add_capsule, add_sphere, render_frames
-from robostriker.strategy.arena_scene import PREFIXES, arena_model, robot_slices
-from robostriker.strategy.bouts import BoutRecord
+from robostriker.strategy.arena.scene import PREFIXES, arena_model, robot_slices
+from robostriker.strategy.bouts.record import BoutRecord
 from robostriker.strategy.metrics import HIT_FORCE
 
 RING_SEGMENTS = 48
@@ -35,8 +35,8 @@ def render_bout(
     width: int = 640,
     height: int = 480,
 ) -> Path:
-    """Render one recorded bout (:func:`~robostriker.strategy.evaluate.play_bouts`,
-    :func:`~robostriker.strategy.tournament.play_match`) to an MP4."""
+    """Render one recorded bout (:func:`~robostriker.strategy.bouts.evaluate.play_bouts`,
+    :func:`~robostriker.strategy.bouts.tournament.play_match`) to an MP4."""
     if not record.qpos:
         raise ValueError("record: expected a bout of at least one step, got none")
     model = arena_model()

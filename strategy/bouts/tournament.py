@@ -32,9 +32,9 @@ from typing import Any
 import numpy as np
 
 from robostriker.mocap.atomic import atomic_path, atomic_write
-from robostriker.strategy.arena import Arena, ArenaConfig
-from robostriker.strategy.bouts import BoutRecord, BoutScore, score
-from robostriker.strategy.entrant import Entrant
+from robostriker.strategy.arena.arena import Arena, ArenaConfig
+from robostriker.strategy.bouts.entrant import Entrant
+from robostriker.strategy.bouts.record import BoutRecord, BoutScore, score
 
 logger = logging.getLogger(__name__)
 
@@ -265,7 +265,7 @@ def _heatmap(result: TournamentResult, path: Path) -> None:
 
 
 def play_match(red: Entrant, blue: Entrant, *, seed: int = 1, arena: ArenaConfig | None = None) -> BoutRecord:
-    """One bout between two entrants, recorded for :func:`~robostriker.strategy.render.render_bout`."""
+    """One bout between two entrants, recorded for :func:`~robostriker.strategy.bouts.render.render_bout`."""
     cfg = dataclasses.replace(arena or ArenaConfig(), threads=1)
     [record], _ = play_recorded(red, blue, bouts=1, seed=seed, arena=cfg)
     return record

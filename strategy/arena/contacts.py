@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from robostriker.strategy.arena_scene import RobotSlices
+from robostriker.strategy.arena.scene import RobotSlices
 
 FloatArray = NDArray[np.float64]
 

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from robostriker.mocap import rotations as rot
 from robostriker.skills.sim import DECIMATION
-from robostriker.strategy.arena_scene import PREFIXES, RobotSlices, robot_slices
+from robostriker.strategy.arena.scene import PREFIXES, RobotSlices, robot_slices
 
 FloatArray = NDArray[np.float64]
 
@@ -59,7 +59,7 @@ class ArenaSim:
 
     Args:
         num_arenas: Arenas stepped together.
-        model: The arena model (:func:`~robostriker.strategy.arena_scene.arena_model`).
+        model: The arena model (:func:`~robostriker.strategy.arena.scene.arena_model`).
         threads: Worker threads; by default the CPUs this process may run on.
     """
 

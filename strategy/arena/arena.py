@@ -35,8 +35,8 @@ from robostriker.skills.latent.model import LatentSkillModel
 from robostriker.skills.observations import GRAVITY_W, proprio_terms
 from robostriker.skills.sim import SceneConfig
 from robostriker.skills.tracking import ActionConfig, pd_targets
-from robostriker.strategy.arena_scene import arena_model
-from robostriker.strategy.arena_sim import ArenaSim
+from robostriker.strategy.arena.scene import arena_model
+from robostriker.strategy.arena.sim import ArenaSim
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -124,7 +124,7 @@ class Arena:
         auto_reset: Restart ended bouts within :meth:`step` (the trainers' way); without, an ended
             arena keeps its final state until :meth:`reset` (a single-bout API's way).
         hold_blue: The blue robot is the warm-up's stationary opponent: welded standing at the centre
-            facing +x (:func:`~robostriker.strategy.arena_scene.arena_spec`); the red one starts around
+            facing +x (:func:`~robostriker.strategy.arena.scene.arena_spec`); the red one starts around
             it, facing it.
     """
 

@@ -1,8 +1,8 @@
 """The self-play environment: the red G1 learns against a free blue one driven by an opponent strategy.
 
-As the warm-up's environment (:mod:`~robostriker.strategy.warmup_env`), the learner acts by residual codes
+As the warm-up's environment (:mod:`~robostriker.strategy.warmup.env`), the learner acts by residual codes
 over its prior (or on joints), and its reward is the warm-up reward, ``lambda (w_task r_task + w_style
-r_style) + (1 - lambda) r_style``, plus the competitive terms of :mod:`~robostriker.strategy.competitive`.
+r_style) + (1 - lambda) r_style``, plus the competitive terms of :mod:`~.competitive`.
 The opponent is not held: it boxes back. At the start of every bout each arena draws the opponent's
 policy from the mixture given to :meth:`SelfPlayEnv.set_opponents` (for LS-NFSP: the other agent's average
 policy with probability eta, its best response otherwise), and keeps it for the whole bout, as NFSP draws
@@ -25,10 +25,10 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from robostriker.skills.latent.model import LatentSkillModel, normalise
-from robostriker.strategy.amp import AmpDiscriminator, amp_observation
-from robostriker.strategy.arena import GOAL_DIM, Arena, ArenaConfig
-from robostriker.strategy.competitive import CompetitiveRewardConfig, competitive_reward
-from robostriker.strategy.rewards import StrikeState, TaskRewardConfig, task_reward
+from robostriker.strategy.arena.arena import GOAL_DIM, Arena, ArenaConfig
+from robostriker.strategy.selfplay.competitive import CompetitiveRewardConfig, competitive_reward
+from robostriker.strategy.warmup.amp import AmpDiscriminator, amp_observation
+from robostriker.strategy.warmup.rewards import StrikeState, TaskRewardConfig, task_reward
 
 #: An opponent policy: (M, 12 + 93) observations -> (M, 29) joint actions.
 OpponentPolicy = Callable[[np.ndarray], np.ndarray]

@@ -1,7 +1,7 @@
 """Self-play training (``robostriker train selfplay``): LS-NFSP between two G1s, and its baselines.
 
 Two agents start from the warm-up run's policy (``no-warmup``: from scratch). Each has its own arenas
-(:class:`~.selfplay_env.SelfPlayEnv`, in which it boxes in the red corner), a best-response policy
+(:class:`~.env.SelfPlayEnv`, in which it boxes in the red corner), a best-response policy
 trained there by rsl-rl-lib's PPO, and, for LS-NFSP, an average policy fitted to a reservoir of the
 ``(observation, code)`` pairs its best response played (:mod:`~.nfsp`). An iteration runs, for each agent
 in turn, one PPO iteration against the other agent's strategy, frozen for that iteration:
@@ -53,13 +53,19 @@ from robostriker.skills.runlog import (
     run_iterations,
 )
 from robostriker.skills.train import policy_hash
-from robostriker.strategy.amp import AmpDiscriminator
-from robostriker.strategy.arena import GOAL_DIM, PROPRIO_DIM
-from robostriker.strategy.nfsp import MeanAverage, MixtureAverage, ReservoirBuffer, fit_average, make_average
-from robostriker.strategy.selfplay_env import OpponentPolicy, SelfPlayEnv, SelfPlayEnvConfig
-from robostriker.strategy.warmup import CHECKPOINT_FORMAT as WARMUP_FORMAT
-from robostriker.strategy.warmup import check_skills, real_transitions
-from robostriker.strategy.warmup import read_config as read_warmup_config
+from robostriker.strategy.arena.arena import GOAL_DIM, PROPRIO_DIM
+from robostriker.strategy.selfplay.env import OpponentPolicy, SelfPlayEnv, SelfPlayEnvConfig
+from robostriker.strategy.selfplay.nfsp import (
+    MeanAverage,
+    MixtureAverage,
+    ReservoirBuffer,
+    fit_average,
+    make_average,
+)
+from robostriker.strategy.warmup.amp import AmpDiscriminator
+from robostriker.strategy.warmup.train import CHECKPOINT_FORMAT as WARMUP_FORMAT
+from robostriker.strategy.warmup.train import check_skills, real_transitions
+from robostriker.strategy.warmup.train import read_config as read_warmup_config
 
 logger = logging.getLogger(__name__)
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from robostriker.strategy.rewards import StrikeState, fist_approach
+from robostriker.strategy.warmup.rewards import StrikeState, fist_approach
 
 FloatArray = NDArray[np.float64]
 

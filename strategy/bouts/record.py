@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robostriker.strategy import metrics as m
-from robostriker.strategy.arena_sim import ArenaState
+from robostriker.strategy.arena.sim import ArenaState
 
 FloatArray = NDArray[np.float64]
 
@@ -85,8 +85,8 @@ class BoutScore:
 
     Attributes:
         steps: Control steps recorded.
-        hits, attempts: Landed strikes and offensive attempts (:func:`~.metrics.hit_efficiency`).
-        engaged_steps: Steps in range and facing the opponent (:func:`~.metrics.engaged`).
+        hits, attempts: Landed strikes and offensive attempts (``metrics.hit_efficiency``).
+        engaged_steps: Steps in range and facing the opponent (``metrics.engaged``).
         bos_sum: Sum over the steps of ``exp(-||g_base - g_world||^2)``.
         torque_smoothness: Mean change of the torque vector between steps [N m] (0 for one step).
     """
