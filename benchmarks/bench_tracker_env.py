@@ -6,7 +6,7 @@ Two figures for the same N robots, the same model and the same actions:
   controls the environment stepped: every environment's physics state is recorded before each control
   step, and the raw loop sets it (untimed) and times the ``mj_step`` call alone. This is the physics of
   the same work, contacts included, and nothing else.
-- **env**: :class:`~robostriker.skills.env.TrackingEnv` stepping the same batch: physics, kinematics
+- **env**: :class:`~robostriker.skills.tracker.env.TrackingEnv` stepping the same batch: physics, kinematics
   refresh, contacts, reward, terminations, adaptive sampling, resets and both observation groups.
 
 Both use one thread, and each is timed twice: wall-clock time, and the thread's CPU time
@@ -37,11 +37,11 @@ import numpy as np
 import torch
 
 from robostriker.retarget.library.store import init_library
-from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
-from robostriker.skills.randomization import DomainRandomizationConfig
-from robostriker.skills.reference import ReferenceMotion
-from robostriker.skills.sim import DECIMATION, tracking_model
-from robostriker.skills.tracking import pd_targets
+from robostriker.skills.tracker.env import TrackingEnv, TrackingEnvConfig
+from robostriker.skills.tracker.randomization import DomainRandomizationConfig
+from robostriker.skills.tracker.reference import ReferenceMotion
+from robostriker.skills.tracker.sim import DECIMATION, tracking_model
+from robostriker.skills.tracker.tracking import pd_targets
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "data" / "samples" / "boxing_sample.bvh"

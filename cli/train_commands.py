@@ -15,7 +15,7 @@ import tyro
 from robostriker.skills.ppo_config import PPOConfig
 
 if TYPE_CHECKING:
-    from robostriker.skills.tracking import TrackingRewardConfig
+    from robostriker.skills.tracker.tracking import TrackingRewardConfig
 
 
 @dataclass(frozen=True)
@@ -75,25 +75,25 @@ class TrainTracker:
 
     def run(self) -> int:
         from robostriker.mocap.errors import InputError
-        from robostriker.skills.train import run_backend
+        from robostriker.skills.tracker.train import run_backend
 
         backend = self.backend if self.resume is None else run_backend(self.resume)
         if backend == "mjlab":
-            from robostriker.skills.mjlab_launch import launch_from_cli
+            from robostriker.skills.tracker.mjlab_launch import launch_from_cli
 
             return launch_from_cli(self)
         if self.resume is not None:
-            from robostriker.skills.train import train
+            from robostriker.skills.tracker.train import train
 
             last = train(None, self.resume, resume=True, iterations=self.iterations, on_iteration=_progress())
             sys.stdout.write(f"{last}\n")
             return 0
         if self.library is None or self.version is None or self.out is None:
             raise InputError("train tracker: LIBRARY, --version and -o RUN are required (or --resume RUN)")
-        from robostriker.skills.env import TrackingEnvConfig
-        from robostriker.skills.randomization import DomainRandomizationConfig
-        from robostriker.skills.tracking import TerminationConfig
-        from robostriker.skills.train import TrainConfig, train
+        from robostriker.skills.tracker.env import TrackingEnvConfig
+        from robostriker.skills.tracker.randomization import DomainRandomizationConfig
+        from robostriker.skills.tracker.tracking import TerminationConfig
+        from robostriker.skills.tracker.train import TrainConfig, train
 
         cfg = TrainConfig(
             library=str(self.library),
@@ -127,7 +127,7 @@ def _reward_config(pairs: tuple[str, ...], *, form: str = "mjlab") -> TrackingRe
     """The paper's reward of the given form with the ``TERM=SIGMA`` overrides of ``--reward-sigma``
     applied."""
     from robostriker.mocap.errors import InputError
-    from robostriker.skills.tracking import TrackingRewardConfig
+    from robostriker.skills.tracker.tracking import TrackingRewardConfig
 
     sigmas: dict[str, float] = {}
     for pair in pairs:
@@ -186,7 +186,7 @@ class EvalTracker:
 
     def run(self) -> int:
         from robostriker.cli.render import eval_table
-        from robostriker.skills.evaluate import evaluate
+        from robostriker.skills.tracker.evaluate import evaluate
 
         result = evaluate(
             self.run_dir,
@@ -217,7 +217,7 @@ class ExportPolicy:
     """A checkpoint file (default: the run's newest)."""
 
     def run(self) -> int:
-        from robostriker.skills.export_policy import export_onnx
+        from robostriker.skills.tracker.export_policy import export_onnx
 
         path = export_onnx(self.run_dir, self.out, checkpoint=self.checkpoint)
         sys.stdout.write(f"{path}\n")

@@ -69,7 +69,7 @@ def test_real_transitions_are_consecutive_frames_of_each_clip(tmp_path: Path) ->
 
     from robostriker.retarget.clip import save_clip
     from robostriker.retarget.library.store import init_library
-    from robostriker.skills.reference import ReferenceMotion
+    from robostriker.skills.tracker.reference import ReferenceMotion
 
     save_clip(punch_clip(1.0), tmp_path / "a.npz")
     save_clip(punch_clip(0.5), tmp_path / "b.npz")

@@ -28,8 +28,8 @@ from robostriker.skills.latent.distill import (
 )
 from robostriker.skills.latent.model import LatentConfig
 from robostriker.skills.runlog import checkpoints, read_metrics
-from robostriker.skills.train import build_policy, train
-from robostriker.skills.train import read_config as read_tracker_config
+from robostriker.skills.tracker.train import build_policy, train
+from robostriker.skills.tracker.train import read_config as read_tracker_config
 
 sys.path.insert(0, str(Path(__file__).parent))
 from killrun import kill_after_checkpoint
@@ -218,10 +218,10 @@ def test_prior_only_runs_measure_a_standing_and_a_lying_robot() -> None:
     import numpy as np
 
     from robostriker.retarget.robot import g1_model
-    from robostriker.skills.env import TrackingEnvConfig
     from robostriker.skills.latent.evaluate import prior_rollout, proprio_layout
     from robostriker.skills.latent.model import LatentSkillModel
-    from robostriker.skills.observations import layout
+    from robostriker.skills.tracker.env import TrackingEnvConfig
+    from robostriker.skills.tracker.observations import layout
 
     env_cfg = TrackingEnvConfig(threads=1)
     group = proprio_layout(layout(num_joints=29, num_bodies=30, horizon=3).actor)
@@ -273,8 +273,8 @@ def test_exported_onnx_graphs_match_the_torch_modules(
     import numpy as np
     import onnxruntime as ort
 
-    from robostriker.skills.export_policy import read_metadata
     from robostriker.skills.latent.export import load_skills, parameter_names
+    from robostriker.skills.tracker.export_policy import read_metadata
 
     run = tmp_path / "run"
     distill(config(setup, iterations=1, latent=dataclasses.replace(SMALL_LATENT, kind=kind)), run)

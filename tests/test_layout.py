@@ -32,24 +32,28 @@ ALLOWED: dict[str, set[str]] = {
 }
 _RETARGET_ALL = {"data", "mocap", *(k for k in ALLOWED if k.startswith("retarget"))}
 ALLOWED["skills"] = _RETARGET_ALL
-_STRATEGY_BELOW = _RETARGET_ALL | {"skills", "strategy"}
-ALLOWED["strategy"] = _RETARGET_ALL | {"skills"}
+ALLOWED["skills.tracker"] = _RETARGET_ALL | {"skills"}
+ALLOWED["skills.latent"] = _RETARGET_ALL | {"skills", "skills.tracker"}
+_SKILLS_ALL = {"skills", "skills.tracker", "skills.latent"}
+_STRATEGY_BELOW = _RETARGET_ALL | _SKILLS_ALL | {"strategy"}
+ALLOWED["strategy"] = _RETARGET_ALL | _SKILLS_ALL
 ALLOWED["strategy.arena"] = _STRATEGY_BELOW
 ALLOWED["strategy.warmup"] = _STRATEGY_BELOW | {"strategy.arena"}
 ALLOWED["strategy.selfplay"] = _STRATEGY_BELOW | {"strategy.arena", "strategy.warmup"}
 ALLOWED["strategy.bouts"] = _STRATEGY_BELOW | {"strategy.arena", "strategy.warmup", "strategy.selfplay"}
 _STRATEGY_ALL = {k for k in ALLOWED if k.startswith("strategy")}
-ALLOWED["cli"] = _RETARGET_ALL | {"skills"} | _STRATEGY_ALL
+ALLOWED["cli"] = _RETARGET_ALL | _SKILLS_ALL | _STRATEGY_ALL
 
 #: Folders whose subpackages are layers of their own.
 SUBPACKAGES = {
-    top: {k.split(".")[1] for k in ALLOWED if k.startswith(f"{top}.")} for top in ("retarget", "strategy")
+    top: {k.split(".")[1] for k in ALLOWED if k.startswith(f"{top}.")}
+    for top in ("retarget", "skills", "strategy")
 }
 
 
 def layer(module: str) -> str:
-    """The layer of a ``robostriker.*`` module name: its folder, and for ``retarget`` and ``strategy`` its
-    subpackage."""
+    """The layer of a ``robostriker.*`` module name: its folder, and for ``retarget``, ``skills`` and
+    ``strategy`` its subpackage."""
     parts = module.split(".")[1:]
     if parts[0] in SUBPACKAGES and len(parts) > 1 and parts[1] in SUBPACKAGES[parts[0]]:
         return f"{parts[0]}.{parts[1]}"
@@ -150,13 +154,15 @@ def test_the_tree_imports_one_way() -> None:
             "def f():\n    from robostriker.retarget.formats import export",
         ),
         # retarget importing a later stage, by a plain import.
-        ("robostriker.retarget.clip", "import robostriker.skills.env"),
+        ("robostriker.retarget.clip", "import robostriker.skills.tracker.env"),
         # A relative import out of the robot model into the report.
         ("robostriker.retarget.robot.g1_model", "from ..report import render"),
         # mocap importing retarget through the package: `from robostriker.retarget import clip`.
         ("robostriker.mocap.bvh", "from robostriker.retarget import clip"),
         # The arena reaching up into the warm-up's rewards.
         ("robostriker.strategy.arena.sim", "from robostriker.strategy.warmup.rewards import task_reward"),
+        # The tracker reaching into Stage II.
+        ("robostriker.skills.tracker.env", "from robostriker.skills.latent.model import LatentSkillModel"),
         # The warm-up reaching into self-play.
         ("robostriker.strategy.warmup.env", "from robostriker.strategy.selfplay import nfsp"),
     ],
@@ -171,7 +177,7 @@ def test_allowed_edges_pass() -> None:
     for module, source in [
         ("robostriker.retarget.ik.pipeline", "from robostriker.retarget.robot import g1_model"),
         ("robostriker.retarget.report.site", "from robostriker.retarget.library.store import Library"),
-        ("robostriker.skills.env", "from robostriker.retarget.robot import g1_constants as c"),
+        ("robostriker.skills.tracker.env", "from robostriker.retarget.robot import g1_constants as c"),
         ("robostriker.retarget.ik.run", "from . import pipeline"),
         (
             "robostriker.strategy.selfplay.env",
@@ -183,7 +189,7 @@ def test_allowed_edges_pass() -> None:
         assert edges and not back_edges(edges), source
 
 
-@pytest.mark.parametrize("folder", ["retarget", "strategy"])
+@pytest.mark.parametrize("folder", ["retarget", "skills", "strategy"])
 def test_a_layered_folder_has_a_small_top_and_each_subpackage_says_what_it_may_import(folder: str) -> None:
     top = sorted(p.name for p in (REPO / folder).glob("*.py"))
     assert len(top) <= 15, top

@@ -28,10 +28,10 @@ from robostriker.retarget.library.store import init_library, open_library
 from robostriker.retarget.robot import g1_constants as c
 from robostriker.retarget.robot import g1_model
 from robostriker.retarget.robot.kinematics import clip_from_qpos
-from robostriker.skills import mjlab_command as mc
-from robostriker.skills import mjlab_launch as ml
-from robostriker.skills import mjlab_policy as mp
-from robostriker.skills.export_policy import export_onnx, read_metadata
+from robostriker.skills.tracker import mjlab_command as mc
+from robostriker.skills.tracker import mjlab_launch as ml
+from robostriker.skills.tracker import mjlab_policy as mp
+from robostriker.skills.tracker.export_policy import export_onnx, read_metadata
 
 VERSION = "v0.1.0"
 
@@ -520,8 +520,8 @@ def test_eval_tracker_runs_an_mjlab_policy_in_our_environment(
 ) -> None:
     """An mjlab run folder (random weights) evaluated like a CPU run: the release clip from its config,
     the newest checkpoint, and the actor fed mjlab's 160 observation values."""
-    from robostriker.skills import mjlab_obs
-    from robostriker.skills.evaluate import evaluate
+    from robostriker.skills.tracker import mjlab_obs
+    from robostriker.skills.tracker.evaluate import evaluate
 
     run = make_run(
         tmp_path, mc.TASK, {"model_4.pt": actor_state(160, seed=4), "model_9.pt": actor_state(160, seed=5)}

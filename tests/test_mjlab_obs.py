@@ -16,12 +16,12 @@ from robostriker.mocap.errors import InputError
 from robostriker.retarget.robot import g1_constants as c
 from robostriker.retarget.robot import g1_model
 from robostriker.retarget.robot.kinematics import clip_from_qpos
-from robostriker.skills import mjlab_obs as mo
-from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
-from robostriker.skills.mjlab_command import ACTOR_OBSERVATIONS, TASK, TASK_NO_STATE_ESTIMATION
-from robostriker.skills.randomization import DomainRandomizationConfig
-from robostriker.skills.reference import ReferenceMotion, RobotState
-from robostriker.skills.sampling import AdaptiveSamplingConfig
+from robostriker.skills.tracker import mjlab_obs as mo
+from robostriker.skills.tracker.env import TrackingEnv, TrackingEnvConfig
+from robostriker.skills.tracker.mjlab_command import ACTOR_OBSERVATIONS, TASK, TASK_NO_STATE_ESTIMATION
+from robostriker.skills.tracker.randomization import DomainRandomizationConfig
+from robostriker.skills.tracker.reference import ReferenceMotion, RobotState
+from robostriker.skills.tracker.sampling import AdaptiveSamplingConfig
 
 N = 3
 TORSO = c.BODY_NAMES.index("torso_link")

@@ -10,12 +10,12 @@ from robostriker.mocap import rotations as rot
 from robostriker.retarget.robot import g1_constants as c
 from robostriker.retarget.robot import g1_model
 from robostriker.retarget.robot.kinematics import clip_from_qpos
-from robostriker.skills.env import TrackingEnv, TrackingEnvConfig, robot_state
-from robostriker.skills.randomization import DomainRandomizationConfig
-from robostriker.skills.reference import ReferenceMotion
-from robostriker.skills.sampling import AdaptiveSampler, AdaptiveSamplingConfig
-from robostriker.skills.sim import BatchedSim
-from robostriker.skills.tracking import TrackingRewardConfig, tracking_errors, tracking_reward
+from robostriker.skills.tracker.env import TrackingEnv, TrackingEnvConfig, robot_state
+from robostriker.skills.tracker.randomization import DomainRandomizationConfig
+from robostriker.skills.tracker.reference import ReferenceMotion
+from robostriker.skills.tracker.sampling import AdaptiveSampler, AdaptiveSamplingConfig
+from robostriker.skills.tracker.sim import BatchedSim
+from robostriker.skills.tracker.tracking import TrackingRewardConfig, tracking_errors, tracking_reward
 
 NO_DR = DomainRandomizationConfig(enabled=False)
 
@@ -159,7 +159,7 @@ def test_adaptive_sampler_moves_starts_towards_failures() -> None:
 
 
 def test_randomisation_changes_each_model_within_its_ranges() -> None:
-    from robostriker.skills.randomization import randomize_models
+    from robostriker.skills.tracker.randomization import randomize_models
 
     sim = BatchedSim(4, threads=1)
     try:
@@ -196,8 +196,8 @@ def test_a_randomised_models_subtree_com_is_that_of_a_model_compiled_with_its_ma
     the same masses and inertias."""
     import mujoco
 
-    from robostriker.skills.randomization import randomize_models
-    from robostriker.skills.sim import tracking_model
+    from robostriker.skills.tracker.randomization import randomize_models
+    from robostriker.skills.tracker.sim import tracking_model
 
     base = tracking_model()
     model = tracking_model()
@@ -229,7 +229,7 @@ def test_limb_floor_contacts_are_frictionless_and_the_soles_keep_friction() -> N
     import mujoco
 
     from robostriker.mocap import rotations as rot
-    from robostriker.skills.sim import tracking_model
+    from robostriker.skills.tracker.sim import tracking_model
 
     model = tracking_model()
     data = mujoco.MjData(model)

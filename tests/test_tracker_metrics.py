@@ -15,13 +15,13 @@ import torch
 
 from robostriker.mocap import rotations as rot
 from robostriker.retarget.robot import g1_constants as c
-from robostriker.skills import observations as obs_mod
-from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
-from robostriker.skills.evaluate import full_clip_episodes
-from robostriker.skills.randomization import DomainRandomizationConfig
-from robostriker.skills.reference import ReferenceMotion, RobotState
-from robostriker.skills.sampling import AdaptiveSamplingConfig
-from robostriker.skills.tracking import (
+from robostriker.skills.tracker import observations as obs_mod
+from robostriker.skills.tracker.env import TrackingEnv, TrackingEnvConfig
+from robostriker.skills.tracker.evaluate import full_clip_episodes
+from robostriker.skills.tracker.randomization import DomainRandomizationConfig
+from robostriker.skills.tracker.reference import ReferenceMotion, RobotState
+from robostriker.skills.tracker.sampling import AdaptiveSamplingConfig
+from robostriker.skills.tracker.tracking import (
     END_EFFECTORS,
     MJLAB_TRACKED_BODIES,
     TerminationConfig,
@@ -31,7 +31,7 @@ from robostriker.skills.tracking import (
     tracking_errors,
     tracking_reward,
 )
-from robostriker.skills.train import read_config
+from robostriker.skills.tracker.train import read_config
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_tracker_env import punch_clip
@@ -279,7 +279,7 @@ def test_the_actor_without_state_estimation_has_no_global_term_and_the_critic_ke
 
 def test_a_run_saved_before_the_form_settings_reads_them_as_the_root_form(tmp_path: Path) -> None:
     from robostriker.skills import configio
-    from robostriker.skills.train import TrainConfig
+    from robostriker.skills.tracker.train import TrainConfig
 
     data = configio.to_dict(TrainConfig(library="lib", version="v1"))
     assert data["env"]["reward"]["form"] == "mjlab"

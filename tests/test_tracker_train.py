@@ -16,11 +16,11 @@ import torch
 from robostriker.cli.main import main
 from robostriker.retarget.clip import save_clip
 from robostriker.retarget.library.store import init_library
-from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
 from robostriker.skills.ppo_config import PPOConfig
-from robostriker.skills.randomization import DomainRandomizationConfig
 from robostriker.skills.runlog import checkpoints, read_metrics
-from robostriker.skills.train import TrainConfig, read_config, train
+from robostriker.skills.tracker.env import TrackingEnv, TrackingEnvConfig
+from robostriker.skills.tracker.randomization import DomainRandomizationConfig
+from robostriker.skills.tracker.train import TrainConfig, read_config, train
 
 sys.path.insert(0, str(Path(__file__).parent))
 from killrun import kill_after_checkpoint
@@ -62,9 +62,9 @@ def test_mean_tracking_reward_rises_beyond_the_early_spread(library: Path, tmp_p
     carries no exploration noise: the mean over episodes of the summed tracking reward, which grows both
     with better tracking and with episodes that no longer end early.
     """
-    from robostriker.skills.evaluate import run_episodes
-    from robostriker.skills.sampling import AdaptiveSamplingConfig
-    from robostriker.skills.train import build_policy, load_reference
+    from robostriker.skills.tracker.evaluate import run_episodes
+    from robostriker.skills.tracker.sampling import AdaptiveSamplingConfig
+    from robostriker.skills.tracker.train import build_policy, load_reference
 
     cfg = small_config(library, iterations=45, save_every=5, keep_every=5)
     cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, init_noise_std=0.5))
@@ -213,7 +213,7 @@ def test_resume_after_kill_9_repeats_the_next_iteration_exactly(library: Path, t
 def test_onnx_export_matches_the_torch_policy(library: Path, tmp_path: Path) -> None:
     import onnxruntime as ort
 
-    from robostriker.skills.export_policy import load_cpu_policy, read_metadata
+    from robostriker.skills.tracker.export_policy import load_cpu_policy, read_metadata
 
     run = tmp_path / "run"
     train(small_config(library, iterations=2, envs=4), run)
@@ -232,7 +232,7 @@ def test_onnx_export_matches_the_torch_policy(library: Path, tmp_path: Path) -> 
 
 
 def test_eval_reports_success_and_errors_per_clip(library: Path, tmp_path: Path) -> None:
-    from robostriker.skills.evaluate import evaluate
+    from robostriker.skills.tracker.evaluate import evaluate
 
     run = tmp_path / "run"
     train(small_config(library, iterations=1, envs=4), run)
@@ -248,7 +248,7 @@ def test_eval_reports_success_and_errors_per_clip(library: Path, tmp_path: Path)
 
 def test_eval_renders_the_policy_next_to_its_reference(library: Path, tmp_path: Path) -> None:
     from robostriker.retarget.report.render import RenderUnavailable
-    from robostriker.skills.evaluate import evaluate
+    from robostriker.skills.tracker.evaluate import evaluate
 
     run = tmp_path / "run"
     train(small_config(library, iterations=1, envs=4), run)
@@ -267,7 +267,7 @@ def test_a_no_state_estimation_run_trains_evaluates_and_exports_its_short_actor(
 
     import onnxruntime as ort
 
-    from robostriker.skills.export_policy import load_cpu_policy, read_metadata
+    from robostriker.skills.tracker.export_policy import load_cpu_policy, read_metadata
 
     run = tmp_path / "run"
     base = ["train", "tracker", str(library), "--version", "v1.0.0", "--envs", "4", "--threads", "1"]

@@ -14,8 +14,8 @@ from robostriker.retarget.clip import RobotClip, save_clip
 from robostriker.retarget.library.store import init_library
 from robostriker.retarget.robot import g1_constants, g1_model
 from robostriker.retarget.robot.kinematics import clip_from_qpos, robot_body_names
-from robostriker.skills.reference import ReferenceMotion, RobotState
-from robostriker.skills.tracking import (
+from robostriker.skills.tracker.reference import ReferenceMotion, RobotState
+from robostriker.skills.tracker.tracking import (
     ActionConfig,
     TerminationConfig,
     TrackingRewardConfig,

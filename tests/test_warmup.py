@@ -35,7 +35,7 @@ def skills(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from robostriker.retarget.library.store import init_library
     from robostriker.skills.latent.distill import distill
     from robostriker.skills.latent.export import export_skills
-    from robostriker.skills.train import train
+    from robostriker.skills.tracker.train import train
 
     root = tmp_path_factory.mktemp("warmup")
     save_clip(punch_clip(1.0), root / "raise.npz")

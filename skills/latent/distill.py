@@ -1,8 +1,8 @@
 """Stage II training: distil tracker teachers into the latent skill model by DAgger.
 
 Each iteration collects ``steps_per_env`` control steps in every environment of the tracking environment
-(:class:`~robostriker.skills.env.TrackingEnv`, its batched physics and adaptive start times), then fits
-the model to what the teachers did:
+(:class:`~robostriker.skills.tracker.env.TrackingEnv`, its batched physics and adaptive start times),
+then fits the model to what the teachers did:
 
 - **acting**: in each environment and step the teacher's action is executed with probability ``beta``
   and the student's (the decoder at a code sampled from the encoder) otherwise. ``beta`` falls linearly
@@ -45,11 +45,8 @@ from robostriker.retarget.library.store import open_library
 from robostriker.retarget.robot import g1_constants as c
 from robostriker.skills import configio
 from robostriker.skills.curves import Panel, plot_learning_curve
-from robostriker.skills.env import TrackingEnv
 from robostriker.skills.latent.model import LatentConfig, LatentSkillModel
 from robostriker.skills.latent.teachers import TeacherSet, load_teacher
-from robostriker.skills.observations import columns_of_kind
-from robostriker.skills.reference import ReferenceMotion
 from robostriker.skills.runlog import (
     begin_run,
     checkpoint_path,
@@ -58,6 +55,9 @@ from robostriker.skills.runlog import (
     prune_checkpoints,
     run_iterations,
 )
+from robostriker.skills.tracker.env import TrackingEnv
+from robostriker.skills.tracker.observations import columns_of_kind
+from robostriker.skills.tracker.reference import ReferenceMotion
 
 logger = logging.getLogger(__name__)
 

@@ -5,7 +5,7 @@ Three parts:
 - **student against teacher**, per clip and overall: both play one episode per environment from the
   same random start times, deterministically (the student at its encoder's mode), in the environment the
   student was trained in, without randomisation; the figures are the tracker evaluation's
-  (:func:`~robostriker.skills.evaluate.run_episodes`): success, body position errors (30 bodies in the
+  (:func:`~robostriker.skills.tracker.evaluate.run_episodes`): success, body position errors (30 bodies in the
   world, mjlab's 14 in its anchor frame) and joint error;
 - **latent usage**: the encoder's codes (its modes) over every state the student visited, normalised
   onto the sphere (what the decoder reads). Per dimension, the variance of those codes across states, and
@@ -41,17 +41,17 @@ from tensordict import TensorDict
 from robostriker.mocap import rotations as rot
 from robostriker.retarget.library.store import open_library
 from robostriker.skills import configio
-from robostriker.skills.env import TrackingEnv, TrackingEnvConfig, initial_state
-from robostriker.skills.evaluate import render_trace, run_episodes
 from robostriker.skills.latent.distill import load_student, read_config
 from robostriker.skills.latent.model import LatentSkillModel, normalise
 from robostriker.skills.latent.teachers import TeacherSet, load_teacher
-from robostriker.skills.observations import GRAVITY_W, TERM_KINDS, assemble, proprio_terms
-from robostriker.skills.randomization import DomainRandomizationConfig
-from robostriker.skills.reference import ReferenceMotion
-from robostriker.skills.sampling import AdaptiveSamplingConfig
-from robostriker.skills.sim import BatchedSim, tracking_model
-from robostriker.skills.tracking import pd_targets
+from robostriker.skills.tracker.env import TrackingEnv, TrackingEnvConfig, initial_state
+from robostriker.skills.tracker.evaluate import render_trace, run_episodes
+from robostriker.skills.tracker.observations import GRAVITY_W, TERM_KINDS, assemble, proprio_terms
+from robostriker.skills.tracker.randomization import DomainRandomizationConfig
+from robostriker.skills.tracker.reference import ReferenceMotion
+from robostriker.skills.tracker.sampling import AdaptiveSamplingConfig
+from robostriker.skills.tracker.sim import BatchedSim, tracking_model
+from robostriker.skills.tracker.tracking import pd_targets
 
 logger = logging.getLogger(__name__)
 

@@ -18,7 +18,7 @@ The parameters are ``mean``, ``log_std`` (each (B, d)) for the Gaussian family a
   ``stiffness`` [N m/rad], ``damping`` [N m s/rad]: target = default_joint_pos + action_scale * action;
 - ``control_dt`` [s];
 - ``proprio_layout`` and ``encoder_layout``: ``[[term, size], ...]`` in input order (the terms of
-  :mod:`robostriker.skills.observations`);
+  :mod:`robostriker.skills.tracker.observations`);
 - ``library_release`` and ``teachers``: what the model was distilled from; ``checkpoint``.
 """
 
@@ -36,11 +36,11 @@ from robostriker.mocap.atomic import atomic_path, atomic_write
 from robostriker.mocap.errors import InputError
 from robostriker.retarget.robot import g1_constants as c
 from robostriker.skills import configio
-from robostriker.skills.env import TrackingEnvConfig
-from robostriker.skills.export_policy import write_onnx_graph
 from robostriker.skills.latent.distill import load_student
 from robostriker.skills.latent.model import LatentConfig, LatentSkillModel
-from robostriker.skills.observations import TERM_KINDS
+from robostriker.skills.tracker.env import TrackingEnvConfig
+from robostriker.skills.tracker.export_policy import write_onnx_graph
+from robostriker.skills.tracker.observations import TERM_KINDS
 
 logger = logging.getLogger(__name__)
 

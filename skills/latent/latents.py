@@ -25,11 +25,11 @@ from robostriker.mocap.errors import InputError
 from robostriker.retarget.library.store import open_library
 from robostriker.retarget.robot import g1_constants as c
 from robostriker.skills import configio
-from robostriker.skills.env import TrackingEnvConfig
 from robostriker.skills.latent.distill import load_student, read_config
 from robostriker.skills.latent.model import normalise
-from robostriker.skills.observations import actor_terms, assemble, layout
-from robostriker.skills.reference import ReferenceMotion
+from robostriker.skills.tracker.env import TrackingEnvConfig
+from robostriker.skills.tracker.observations import actor_terms, assemble, layout
+from robostriker.skills.tracker.reference import ReferenceMotion
 
 logger = logging.getLogger(__name__)
 

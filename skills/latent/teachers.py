@@ -10,7 +10,7 @@ not pass for the old one. A single multi-clip tracker is the same case with one 
 A teacher acts in the student's environment on the student's own states (DAgger): a CPU run's actor reads
 the environment's actor observation, which is why all CPU teachers must share one observation layout
 (it is also the encoder's input); an mjlab run's actor gets mjlab's observation built from the same state
-(:class:`~robostriker.skills.mjlab_obs.MjlabPolicyAdapter`).
+(:class:`~robostriker.skills.tracker.mjlab_obs.MjlabPolicyAdapter`).
 """
 
 from __future__ import annotations
@@ -28,10 +28,10 @@ from tensordict import TensorDict
 
 from robostriker.mocap.errors import InputError
 from robostriker.retarget.robot import g1_constants as c
-from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
-from robostriker.skills.evaluate import TrackerPlan, tracker_plan
-from robostriker.skills.observations import ObservationLayout
-from robostriker.skills.observations import layout as obs_layout
+from robostriker.skills.tracker.env import TrackingEnv, TrackingEnvConfig
+from robostriker.skills.tracker.evaluate import TrackerPlan, tracker_plan
+from robostriker.skills.tracker.observations import ObservationLayout
+from robostriker.skills.tracker.observations import layout as obs_layout
 
 logger = logging.getLogger(__name__)
 
@@ -43,7 +43,7 @@ class Teacher:
     Attributes:
         run: The run folder.
         backend: ``"cpu"`` or ``"mjlab"``.
-        plan: Its release, environment and policy (:func:`~robostriker.skills.evaluate.tracker_plan`).
+        plan: Its release, environment and policy (:func:`~robostriker.skills.tracker.evaluate.tracker_plan`).
         clips: ``{clip id: clip name}`` of the release clips it was trained on.
         layout: The actor's observation layout (CPU runs; None for mjlab runs, whose actor observes
             mjlab's own terms).

@@ -32,9 +32,9 @@ from numpy.typing import NDArray
 from robostriker.mocap import rotations as rot
 from robostriker.retarget.robot import g1_model
 from robostriker.skills.latent.model import LatentSkillModel
-from robostriker.skills.observations import GRAVITY_W, proprio_terms
-from robostriker.skills.sim import SceneConfig
-from robostriker.skills.tracking import ActionConfig, pd_targets
+from robostriker.skills.tracker.observations import GRAVITY_W, proprio_terms
+from robostriker.skills.tracker.sim import SceneConfig
+from robostriker.skills.tracker.tracking import ActionConfig, pd_targets
 from robostriker.strategy.arena.scene import arena_model
 from robostriker.strategy.arena.sim import ArenaSim
 

@@ -5,7 +5,7 @@ floor scene under the prefixes :data:`RED` and :data:`BLUE`, so the red robot's 
 ``red_left_hip_pitch_joint`` and so on, in the official MuJoCo order for each robot. Collisions are the
 G1's own: every robot geom collides with the floor, with the other robot's geoms (fists, forearms and
 torso included) and with its own non-adjacent geoms; the solver settings and contact dimensions are the
-tracking scene's (:func:`robostriker.skills.sim.apply_scene_settings`).
+tracking scene's (:func:`robostriker.skills.tracker.sim.apply_scene_settings`).
 
 :class:`RobotSlices` says where each robot lives in the joint model's arrays, so that one robot's state
 reads like the single-robot tracking state.
@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from robostriker.retarget.robot import g1_constants as c
 from robostriker.retarget.robot import g1_model
-from robostriker.skills.sim import SceneConfig, apply_scene_settings
+from robostriker.skills.tracker.sim import SceneConfig, apply_scene_settings
 
 RED = "red_"
 BLUE = "blue_"

@@ -1,6 +1,6 @@
 """Many boxing arenas stepped as one batch: the physics on a thread pool, the state in batch arrays.
 
-As the tracker's :class:`~robostriker.skills.sim.BatchedSim`, each arena is one ``MjData`` stepped by
+As the tracker's :class:`~robostriker.skills.tracker.sim.BatchedSim`, each arena is one ``MjData`` stepped by
 ``mj_step(model, data, 4)`` (200 Hz physics, 50 Hz control; ``mj_step`` releases the GIL, so a plain
 thread pool runs arenas in parallel). The arenas share one read-only ``MjModel``. After a step each
 worker refreshes its arenas' kinematics and copies, per robot, what the observations, rewards and
@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robostriker.mocap import rotations as rot
-from robostriker.skills.sim import DECIMATION
+from robostriker.skills.tracker.sim import DECIMATION
 from robostriker.strategy.arena.scene import PREFIXES, RobotSlices, robot_slices
 
 FloatArray = NDArray[np.float64]

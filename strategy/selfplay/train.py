@@ -52,7 +52,7 @@ from robostriker.skills.runlog import (
     resolve_checkpoint,
     run_iterations,
 )
-from robostriker.skills.train import policy_hash
+from robostriker.skills.tracker.train import policy_hash
 from robostriker.strategy.arena.arena import GOAL_DIM, PROPRIO_DIM
 from robostriker.strategy.selfplay.env import OpponentPolicy, SelfPlayEnv, SelfPlayEnvConfig
 from robostriker.strategy.selfplay.nfsp import (

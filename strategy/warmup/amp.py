@@ -26,7 +26,7 @@ from rsl_rl.modules import MLP, EmpiricalNormalization
 from torch import nn
 
 from robostriker.mocap import rotations as rot
-from robostriker.skills.reference import ReferenceMotion
+from robostriker.skills.tracker.reference import ReferenceMotion
 
 FRAME_DIM = 29 + 29 + 3
 TRANSITION_DIM = 2 * FRAME_DIM

@@ -38,7 +38,6 @@ from robostriker.skills.curves import Panel, plot_learning_curve
 from robostriker.skills.latent.export import load_skills
 from robostriker.skills.latent.model import LatentSkillModel
 from robostriker.skills.ppo_config import PPOConfig, runner_dict
-from robostriker.skills.reference import ReferenceMotion
 from robostriker.skills.runlog import (
     begin_run,
     checkpoint_path,
@@ -46,7 +45,8 @@ from robostriker.skills.runlog import (
     prune_checkpoints,
     run_iterations,
 )
-from robostriker.skills.train import policy_hash
+from robostriker.skills.tracker.reference import ReferenceMotion
+from robostriker.skills.tracker.train import policy_hash
 from robostriker.strategy.arena.arena import PROPRIO_TERMS
 from robostriker.strategy.warmup.amp import AmpConfig, AmpDiscriminator, reference_transitions
 from robostriker.strategy.warmup.env import WarmupEnv, WarmupEnvConfig

@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robostriker.mocap import rotations as rot
-from robostriker.skills.reference import RobotState
+from robostriker.skills.tracker.reference import RobotState
 
 FloatArray = NDArray[np.float64]
 

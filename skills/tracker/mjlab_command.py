@@ -1,7 +1,7 @@
 """mjlab 1.6.0 as this toolkit drives it: its task ids and observations, and the training command line.
 
 Nothing here imports mjlab (or torch); mjlab lives in an environment of its own (``make mjlab-env`` makes
-``.venv-mjlab``), found by :func:`find_mjlab_python`. :mod:`robostriker.skills.mjlab_launch` builds run
+``.venv-mjlab``), found by :func:`find_mjlab_python`. :mod:`~.mjlab_launch` builds run
 folders around these commands.
 
 Facts read from mjlab 1.6.0 (its sources, not its docs):

@@ -1,8 +1,8 @@
 """mjlab-trained tracking policies read with plain torch: checkpoints, the actor, and its ONNX export.
 
-An mjlab run (:mod:`robostriker.skills.mjlab_launch`) leaves rsl-rl 5.4.2 checkpoints; this module turns
+An mjlab run (:mod:`~.mjlab_launch`) leaves rsl-rl 5.4.2 checkpoints; this module turns
 their actor back into a torch module, so that this toolkit can export it (:func:`export_mjlab_onnx`) or
-evaluate it (:mod:`robostriker.skills.mjlab_obs`) without mjlab or rsl-rl's own classes.
+evaluate it (:mod:`~.mjlab_obs`) without mjlab or rsl-rl's own classes.
 
 Facts read from mjlab 1.6.0 and rsl-rl-lib 5.4.2 (their sources, not their docs):
 
@@ -32,8 +32,8 @@ from typing import Any
 import torch
 
 from robostriker.mocap.errors import InputError
-from robostriker.skills.mjlab_command import ACTOR_OBSERVATIONS, CONTROL_DT, EXPERIMENT, MJLAB_VERSION
-from robostriker.skills.mjlab_launch import LOG_DIR, checkpoints, read_run_config
+from robostriker.skills.tracker.mjlab_command import ACTOR_OBSERVATIONS, CONTROL_DT, EXPERIMENT, MJLAB_VERSION
+from robostriker.skills.tracker.mjlab_launch import LOG_DIR, checkpoints, read_run_config
 
 logger = logging.getLogger(__name__)
 
@@ -256,7 +256,7 @@ def export_mjlab_onnx(
         InputError: As :func:`load_actor`.
     """
     from robostriker.retarget.robot import g1_constants as c
-    from robostriker.skills.export_policy import write_onnx
+    from robostriker.skills.tracker.export_policy import write_onnx
 
     actor = load_actor(run_dir, checkpoint=checkpoint)
     config = actor.config

@@ -43,11 +43,7 @@ from robostriker.mocap.errors import InputError
 from robostriker.retarget.library.store import open_library
 from robostriker.skills import configio
 from robostriker.skills.curves import plot_learning_curve
-from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
-from robostriker.skills.observations import ObservationLayout
-from robostriker.skills.observations import layout as obs_layout
 from robostriker.skills.ppo_config import PPOConfig, runner_dict
-from robostriker.skills.reference import ReferenceMotion
 from robostriker.skills.runlog import (
     begin_run,
     checkpoint_path,
@@ -55,6 +51,10 @@ from robostriker.skills.runlog import (
     prune_checkpoints,
     run_iterations,
 )
+from robostriker.skills.tracker.env import TrackingEnv, TrackingEnvConfig
+from robostriker.skills.tracker.observations import ObservationLayout
+from robostriker.skills.tracker.observations import layout as obs_layout
+from robostriker.skills.tracker.reference import ReferenceMotion
 
 logger = logging.getLogger(__name__)
 

@@ -1,7 +1,7 @@
 """The Stage I motion-tracking environment: N simulated G1s following library clips, as an rsl-rl VecEnv.
 
 One control step: the policy's actions become PD joint targets, every environment advances 4 physics
-steps (200 Hz physics, 50 Hz control) on the thread pool of :class:`~robostriker.skills.sim.BatchedSim`,
+steps (200 Hz physics, 50 Hz control) on the thread pool of :class:`~.sim.BatchedSim`,
 and the reward, terminations, resets and observations are then computed for the whole batch at once.
 
 Episodes start at random clip times (reference state initialisation) drawn by the adaptive sampler, and
@@ -27,17 +27,17 @@ from tensordict import TensorDict
 
 from robostriker.mocap import rotations as rot
 from robostriker.retarget.robot import g1_constants as c
-from robostriker.skills import observations as obs_mod
-from robostriker.skills.randomization import (
+from robostriker.skills.tracker import observations as obs_mod
+from robostriker.skills.tracker.randomization import (
     DomainRandomizationConfig,
     push_intervals,
     push_velocities,
     randomize_models,
 )
-from robostriker.skills.reference import HORIZON, ReferenceMotion, RobotState
-from robostriker.skills.sampling import AdaptiveSampler, AdaptiveSamplingConfig
-from robostriker.skills.sim import DECIMATION, BatchedSim, SceneConfig, tracking_model
-from robostriker.skills.tracking import (
+from robostriker.skills.tracker.reference import HORIZON, ReferenceMotion, RobotState
+from robostriker.skills.tracker.sampling import AdaptiveSampler, AdaptiveSamplingConfig
+from robostriker.skills.tracker.sim import DECIMATION, BatchedSim, SceneConfig, tracking_model
+from robostriker.skills.tracker.tracking import (
     ActionConfig,
     TerminationConfig,
     TrackingRewardConfig,
@@ -69,7 +69,7 @@ class TrackingEnvConfig:
         state_estimation: Whether the actor observes the global terms (the reference root position and
             orientation relative to the robot's, which need odometry and a drift-free heading); without,
             it sees proprioception and the reference only, while the critic keeps them
-            (:mod:`robostriker.skills.observations`).
+            (:mod:`~.observations`).
         reward: Tracking terms and penalty weights.
         termination: Early-termination thresholds and episode length.
         action: PD targets from actions (gains and scale from the robot constants).

@@ -3,7 +3,7 @@
 mjlab pins its own MuJoCo, MuJoCo Warp and rsl-rl-lib (5.4.2), so it lives in an environment of its own
 (``make mjlab-env`` makes ``.venv-mjlab``) and this module builds its run folders: it exports the chosen
 release clip to mjlab's motion format, writes the run's ``config.json`` and runs mjlab's training script as
-a subprocess. Nothing here imports mjlab (or torch); :mod:`robostriker.skills.mjlab_policy` reads the
+a subprocess. Nothing here imports mjlab (or torch); :mod:`~.mjlab_policy` reads the
 checkpoints it leaves.
 
 A run folder of this backend holds:
@@ -19,7 +19,7 @@ A run folder of this backend holds:
 - ``mjlab.log``: everything mjlab printed, all launches appended.
 
 Facts read from mjlab 1.6.0 and rsl-rl-lib 5.4.2 (their sources, not their docs; the command line's are in
-:mod:`robostriker.skills.mjlab_command`):
+:mod:`~.mjlab_command`):
 
 - Resuming is ``--agent.resume True`` with ``--agent.load-run`` and ``--agent.load-checkpoint``, regular
   expressions matched against the run folders below ``<log root>/<experiment>`` and the files in the
@@ -50,7 +50,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 from robostriker.mocap.atomic import atomic_write
 from robostriker.mocap.errors import InputError
-from robostriker.skills.mjlab_command import (
+from robostriker.skills.tracker.mjlab_command import (
     ACTOR_OBSERVATIONS,
     EXPERIMENT,
     MJLAB_VERSION,

@@ -55,7 +55,7 @@ from numpy.typing import NDArray
 
 from robostriker.mocap import rotations as rot
 from robostriker.retarget.robot import g1_constants as c
-from robostriker.skills.reference import RobotState
+from robostriker.skills.tracker.reference import RobotState
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -19,10 +19,10 @@ Errors are averaged over every control step of every random-start episode, succe
 - global body position error: mean over the 30 bodies of ``||p_b - p_b_ref||`` in the world [m];
 - root-relative body position error: the same with both poses expressed in their own root frame [m];
 - joint error: mean over the 29 joints of ``|q_j - q_j_ref|`` [rad];
-- over mjlab's 14 tracked bodies (:data:`~robostriker.skills.tracking.MJLAB_TRACKED_BODIES`) and over the
+- over mjlab's 14 tracked bodies (:data:`~.tracking.MJLAB_TRACKED_BODIES`) and over the
   end effectors (wrists and ankles): the global body position error, and mjlab's ``error_body_pos``, the
   distance from the reference carried onto the robot's torso by its heading and horizontal position
-  (keeping the reference's height; :func:`~robostriker.skills.tracking.anchor_aligned_reference`) [m].
+  (keeping the reference's height; :func:`~.tracking.anchor_aligned_reference`) [m].
   The 30-body figures count the pelvis, hip pitch and waist yaw links, whose root-relative error is always
   zero, and several links that sit almost on one another; these are the figures comparable with mjlab's
   and BeyondMimic's.
@@ -32,7 +32,7 @@ trained with either can be scored alike. Domain randomisation (pushes included) 
 so that the figures measure tracking.
 
 Runs of both training backends are evaluated here, in this toolkit's environment: an mjlab-trained actor
-sees the observation of mjlab's task (:mod:`robostriker.skills.mjlab_obs`), so where a policy was trained
+sees the observation of mjlab's task (:mod:`~.mjlab_obs`), so where a policy was trained
 does not change how it is measured.
 """
 
@@ -50,13 +50,13 @@ import numpy as np
 import torch
 
 from robostriker.mocap.errors import InputError
-from robostriker.skills.env import TrackingEnv, TrackingEnvConfig
-from robostriker.skills.randomization import DomainRandomizationConfig
-from robostriker.skills.reference import ReferenceMotion
 from robostriker.skills.runlog import resolve_checkpoint
-from robostriker.skills.sampling import AdaptiveSamplingConfig
-from robostriker.skills.tracking import FORMS
-from robostriker.skills.train import build_policy, read_config, run_backend
+from robostriker.skills.tracker.env import TrackingEnv, TrackingEnvConfig
+from robostriker.skills.tracker.randomization import DomainRandomizationConfig
+from robostriker.skills.tracker.reference import ReferenceMotion
+from robostriker.skills.tracker.sampling import AdaptiveSamplingConfig
+from robostriker.skills.tracker.tracking import FORMS
+from robostriker.skills.tracker.train import build_policy, read_config, run_backend
 
 logger = logging.getLogger(__name__)
 
@@ -143,7 +143,7 @@ class TrackerPlan:
 
 
 def _cpu_plan(run: Path, checkpoint: str | os.PathLike[str] | None) -> TrackerPlan:
-    """A run of this toolkit's own trainer (:mod:`robostriker.skills.train`)."""
+    """A run of this toolkit's own trainer (:mod:`~.train`)."""
     cfg = read_config(run)
     checkpoint = resolve_checkpoint(run, checkpoint)
     actor, _ = build_policy(cfg, checkpoint)
@@ -162,9 +162,9 @@ def _cpu_plan(run: Path, checkpoint: str | os.PathLike[str] | None) -> TrackerPl
 def _mjlab_plan(run: Path, checkpoint: str | os.PathLike[str] | None) -> TrackerPlan:
     """A run of ``train tracker --backend mjlab``: its release clip, our default environment (mjlab's
     task has the same robot, gains, action scale and control period) and its actor behind
-    :class:`~robostriker.skills.mjlab_obs.MjlabPolicyAdapter`, which feeds it mjlab's observation."""
-    from robostriker.skills.mjlab_obs import MjlabPolicyAdapter
-    from robostriker.skills.mjlab_policy import load_actor
+    :class:`~.mjlab_obs.MjlabPolicyAdapter`, which feeds it mjlab's observation."""
+    from robostriker.skills.tracker.mjlab_obs import MjlabPolicyAdapter
+    from robostriker.skills.tracker.mjlab_policy import load_actor
 
     loaded = load_actor(run, checkpoint=checkpoint)
     try:
@@ -224,7 +224,7 @@ def evaluate(
         seed: Seed of the start times and the randomisation.
         render_dir: Write one MP4 per clip here.
         termination_form: ``"mjlab"`` or ``"root"`` to score with that form of the early terminations
-            (:class:`~robostriker.skills.tracking.TerminationConfig`) instead of the run's own.
+            (:class:`~.tracking.TerminationConfig`) instead of the run's own.
 
     Raises:
         InputError: Not a run folder, no checkpoint, or a library, release or clip that is not there.
@@ -309,7 +309,7 @@ _FIGURES: dict[str, str] = {
     "ee_pos_error_anchor": "ee_pos_anchor",
 }
 """The per-step error figures of :class:`ClipEval`, each the mean of one of the environment's
-:func:`~robostriker.skills.tracking.error_metrics`."""
+:func:`~.tracking.error_metrics`."""
 
 
 def full_clip_episodes(

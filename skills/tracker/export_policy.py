@@ -130,7 +130,7 @@ def export_onnx(
         raise InputError("not a tracker run folder (no config.json)", path=run)
     config = json.loads(config_path.read_text())
     if config.get("backend") == "mjlab":
-        from robostriker.skills.mjlab_policy import export_mjlab_onnx
+        from robostriker.skills.tracker.mjlab_policy import export_mjlab_onnx
 
         return export_mjlab_onnx(run, out, checkpoint=checkpoint)
     module, metadata, obs_dim = load_cpu_policy(run, checkpoint=checkpoint)
@@ -143,7 +143,7 @@ def load_cpu_policy(
     """The deterministic actor of a CPU-backend run, its export metadata and its input size."""
     from robostriker.retarget.robot import g1_constants as c
     from robostriker.skills.runlog import resolve_checkpoint
-    from robostriker.skills.train import build_policy, read_config
+    from robostriker.skills.tracker.train import build_policy, read_config
 
     cfg = read_config(run)
     checkpoint = resolve_checkpoint(run, checkpoint)

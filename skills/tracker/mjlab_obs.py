@@ -1,9 +1,9 @@
 """mjlab's actor observation, built from this toolkit's tracking environment.
 
 An mjlab-trained policy expects the observation of mjlab 1.6.0's G1 tracking task, not this toolkit's
-(:mod:`robostriker.skills.observations`). :func:`mjlab_observation` computes it from the state of a
-:class:`~robostriker.skills.env.TrackingEnv`, and :class:`MjlabPolicyAdapter` wraps the policy so that
-:func:`robostriker.skills.evaluate.run_episodes` can drive it like one of our own: the figures then do not
+(:mod:`~.observations`). :func:`mjlab_observation` computes it from the state of a
+:class:`~.env.TrackingEnv`, and :class:`MjlabPolicyAdapter` wraps the policy so that
+:func:`~.evaluate.run_episodes` can drive it like one of our own: the figures then do not
 depend on where a policy was trained.
 
 The terms, in mjlab's concatenation order (``tasks/tracking/tracking_env_cfg.py``; the no-state-estimation
@@ -50,10 +50,10 @@ from robostriker.mocap import rotations as rot
 from robostriker.mocap.errors import InputError
 from robostriker.retarget.robot import g1_constants as c
 from robostriker.retarget.robot import g1_model
-from robostriker.skills.env import TrackingEnv
-from robostriker.skills.mjlab_command import ACTOR_OBSERVATIONS, CONTROL_DT
-from robostriker.skills.reference import RobotState
-from robostriker.skills.tracking import ActionConfig
+from robostriker.skills.tracker.env import TrackingEnv
+from robostriker.skills.tracker.mjlab_command import ACTOR_OBSERVATIONS, CONTROL_DT
+from robostriker.skills.tracker.reference import RobotState
+from robostriker.skills.tracker.tracking import ActionConfig
 
 logger = logging.getLogger(__name__)
 
