@@ -9,6 +9,7 @@ and return the same :class:`IKResult`. Each backend builds its own tasks and lim
 from __future__ import annotations
 
 import logging
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -149,7 +150,6 @@ class FrameRetargeter(ABC):
     def _build(self, problem: SolverProblem) -> None:
         """Build the backend's tasks and limits (called once, at the end of the constructor)."""
 
-    @abstractmethod
     def solve(
         self,
         targets: TargetSet,
@@ -158,7 +158,108 @@ class FrameRetargeter(ABC):
         cost_scale: Mapping[str, FloatArray] | None = None,
         reference: FloatArray | None = None,
     ) -> IKResult:
-        """Solve every frame (see the backends)."""
+        """Solve every frame, warm-started from the previous one, or from a reference.
+
+        Args:
+            targets: The per-frame targets.
+            q_init: (nq,) configuration to start the first frame from (ignored with a ``reference``).
+            cost_scale: Target name -> (T,) factor on that target's weights; ``inf`` holds the target
+                exactly at that frame (used for locked stance soles).
+            reference: (T, nq) configurations for the smoothing pass (a first pass's solution,
+                Gaussian-smoothed: see :func:`~.pipeline.solve_smoothed`): each frame starts at its
+                reference and ``smooth_cost`` pulls its joints there. Without one, frames start at the
+                constant-velocity prediction and no smoothness row pulls.
+
+        Returns:
+            The trajectory, in MuJoCo's layout.
+        """
+        frames = self._prepare(targets, dict(cost_scale or {}))
+        self._check_reference(reference, frames)
+        ref = None if reference is None else self._to_solver(np.asarray(reference, dtype=np.float64))
+        q = np.empty((frames, self._solver_nq))
+        iters = np.empty(frames, dtype=np.int64)
+        self._start(np.asarray(q_init, dtype=np.float64))
+        self._counts = {"relaxed": 0, "unheld": 0}
+        start = time.perf_counter()
+        for t in range(frames):
+            prev = q[t - 1].copy() if t else None
+            # The first frame starts from the rest pose, far from any held pose: it is solved with weights
+            # only, and without a velocity band (no previous frame to anchor it).
+            self._set_frame(t, held=t > 0)
+            self._set_anchor(prev)
+            if prev is None:
+                self._set_prediction(None if ref is None else ref[0])
+                if ref is not None:
+                    self._set_state(ref[0])
+                iters[t] = self._iterate(self.config.first_frame_iters)
+            elif ref is not None:
+                # The smoothing pass: start at the reference, which the joints are pulled towards.
+                self._set_prediction(ref[t])
+                self._set_state(ref[t])
+                iters[t] = self._iterate(self.config.max_iters, fallback=prev)
+            elif self.config.extrapolate and t >= 2:
+                # The constant-velocity prediction: at mocap rates the motion between frames is smooth, so
+                # the first QP step starts much closer to the solution from there.
+                self._set_state(self._extrapolate(q[t - 2], prev))
+                iters[t] = self._iterate(self.config.max_iters, fallback=prev)
+            else:
+                iters[t] = self._iterate(self.config.max_iters)
+            q[t] = self._frame_solution(prev)
+        return self._result(self._to_mujoco(q), iters, time.perf_counter() - start, label=self.label)
+
+    # -- What each backend supplies to the frame loop of :meth:`solve` -------------------------------------
+
+    #: The backend's name in log lines.
+    label: str = "IK"
+
+    @property
+    @abstractmethod
+    def _solver_nq(self) -> int:
+        """Size of a configuration in the backend's own layout."""
+
+    @abstractmethod
+    def _prepare(self, targets: TargetSet, cost_scale: dict[str, FloatArray]) -> int:
+        """Pack the targets and their weights for the frame loop; the number of frames."""
+
+    @abstractmethod
+    def _set_frame(self, t: int, *, held: bool) -> None:
+        """Set frame ``t``'s targets, holding those its weights hold where ``held``."""
+
+    @abstractmethod
+    def _set_anchor(self, prev: FloatArray | None) -> None:
+        """Anchor the velocity band (and the swept collision check) at the previous frame's solution."""
+
+    @abstractmethod
+    def _set_prediction(self, qpos: FloatArray | None) -> None:
+        """Set the configuration the smoothness cost pulls towards (None: posture only)."""
+
+    @abstractmethod
+    def _set_state(self, q: FloatArray) -> None:
+        """Move the solver's configuration to ``q``."""
+
+    @abstractmethod
+    def _start(self, q_init: FloatArray) -> None:
+        """Start the solve at ``q_init`` (MuJoCo's layout)."""
+
+    @abstractmethod
+    def _iterate(self, max_iters: int, *, fallback: FloatArray | None = None) -> int:
+        """Iterate the current frame to convergence (at most ``max_iters`` steps); the steps taken."""
+
+    @abstractmethod
+    def _extrapolate(self, q0: FloatArray, q1: FloatArray) -> FloatArray:
+        """``q1`` moved on by the step from ``q0`` to ``q1``."""
+
+    @abstractmethod
+    def _frame_solution(self, prev: FloatArray | None) -> FloatArray:
+        """The current frame's solution, which the next frame starts from."""
+
+    def _to_solver(self, qpos: FloatArray) -> FloatArray:
+        """MuJoCo configurations in the backend's layout (the same, unless overridden)."""
+        return qpos
+
+    def _to_mujoco(self, q: FloatArray) -> FloatArray:
+        """The inverse of :meth:`_to_solver`."""
+        return q
 
     def _check_reference(self, reference: FloatArray | None, frames: int) -> None:
         """Raise unless ``reference`` is None or one configuration per frame."""

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import fnmatch
 import logging
-import time
 from collections.abc import Mapping, Sequence
 
 import mink
@@ -34,7 +33,6 @@ from robostriker.retarget.ik.frame_solver import (
     PROGRESS,
     VIOLATION_TOL,
     FrameRetargeter,
-    IKResult,
     SolverProblem,
     geoms_of_bodies,
 )
@@ -709,68 +707,45 @@ class MinkRetargeter(FrameRetargeter):
         out[self._hinge_qpos] = np.clip(out[self._hinge_qpos], *self._hinge_range)
         return out
 
-    def solve(
-        self,
-        targets: TargetSet,
-        *,
-        q_init: FloatArray,
-        cost_scale: Mapping[str, FloatArray] | None = None,
-        reference: FloatArray | None = None,
-    ) -> IKResult:
-        """Solve every frame, warm-started from the previous one, or from a reference.
+    # -- The frame loop's steps (see FrameRetargeter.solve) ------------------------------------------------
 
-        Args:
-            targets: The per-frame targets.
-            q_init: (nq,) configuration to start the first frame from (ignored with a ``reference``).
-            cost_scale: Target name -> (T,) factor on that target's weights; ``inf`` holds the target
-                exactly at that frame (used for locked stance soles).
-            reference: (T, nq) configurations for the smoothing pass (a first pass's solution,
-                Gaussian-smoothed: see :func:`~.pipeline.solve_smoothed`): each frame starts at its
-                reference and ``smooth_cost`` pulls its joints there. Without one, frames start at the
-                constant-velocity prediction and no smoothness row pulls.
-        """
-        pos_rows, right, weights, hold = self._pack_targets(targets, dict(cost_scale or {}))
-        T = len(pos_rows)
-        self._check_reference(reference, T)
-        qpos = np.empty((T, self.model.nq))
-        iters = np.empty(T, dtype=np.int64)
-        self.configuration.update(np.asarray(q_init, dtype=np.float64))
-        self._counts = {"relaxed": 0, "unheld": 0}
-        start = time.perf_counter()
-        for t in range(T):
-            self.task.set_frame(pos_rows[t], right[t], weights[t])
-            if t == 0:
-                # The first frame starts from the rest pose, far from any held pose: it is solved with
-                # weights only, and without a velocity band.
-                self._set_hold(np.zeros(len(self.names), dtype=bool))
-                self.velocity_limit.set_anchor(None)
-                if self.collision is not None:
-                    self.collision.set_sweep(None)
-                self.task.set_prediction(None if reference is None else reference[0])
-                if reference is not None:
-                    self.configuration.update(reference[0])
-                iters[t] = self._iterate(self.config.first_frame_iters)
+    label = "mink IK"
+
+    @property
+    def _solver_nq(self) -> int:
+        return int(self.model.nq)
+
+    def _prepare(self, targets: TargetSet, cost_scale: dict[str, FloatArray]) -> int:
+        self._packed = self._pack_targets(targets, cost_scale)
+        return len(self._packed[0])
+
+    def _set_frame(self, t: int, *, held: bool) -> None:
+        pos_rows, right, weights, hold = self._packed
+        self.task.set_frame(pos_rows[t], right[t], weights[t])
+        self._set_hold(hold[t] if held else np.zeros(len(self.names), dtype=bool))
+
+    def _set_anchor(self, prev: FloatArray | None) -> None:
+        self.velocity_limit.set_anchor(prev)
+        if self.collision is not None:
+            if prev is None:
+                self.collision.set_sweep(None)
             else:
-                self._set_hold(hold[t])
-                self.velocity_limit.set_anchor(qpos[t - 1])
-                if self.collision is not None:
-                    self.collision.set_sweep(qpos[t - 1], threshold=self.config.sweep_threshold)
-                if reference is not None:
-                    # The smoothing pass: start at the reference, which the joints are pulled towards.
-                    self.task.set_prediction(reference[t])
-                    self.configuration.update(reference[t])
-                    iters[t] = self._iterate(self.config.max_iters, fallback=qpos[t - 1])
-                elif self.config.extrapolate and t >= 2:
-                    # The constant-velocity prediction: at mocap rates the motion between frames is
-                    # smooth, so the first QP step starts much closer to the solution from there.
-                    self.configuration.update(self._extrapolate(qpos[t - 2], qpos[t - 1]))
-                    iters[t] = self._iterate(self.config.max_iters, fallback=qpos[t - 1])
-                else:
-                    iters[t] = self._iterate(self.config.max_iters)
-            # Each frame's result is snapped to a 1e-6 grid before the next frame starts from it. Two runs
-            # over the same targets (a clip and a trimmed copy) that have come within far less than that
-            # of each other then continue bit for bit alike, instead of letting contacts amplify a
-            # rounding difference until the IK settles on another, equivalent arm or hip solution.
-            qpos[t] = self._snapped(self.configuration.q, qpos[t - 1] if t else None)
-            self.configuration.update(qpos[t])
-        return self._result(qpos, iters, time.perf_counter() - start, label="mink IK")
+                self.collision.set_sweep(prev, threshold=self.config.sweep_threshold)
+
+    def _set_prediction(self, qpos: FloatArray | None) -> None:
+        self.task.set_prediction(qpos)
+
+    def _set_state(self, q: FloatArray) -> None:
+        self.configuration.update(q)
+
+    def _start(self, q_init: FloatArray) -> None:
+        self.configuration.update(q_init)
+
+    def _frame_solution(self, prev: FloatArray | None) -> FloatArray:
+        # Each frame's result is snapped to a 1e-6 grid before the next frame starts from it. Two runs over
+        # the same targets (a clip and a trimmed copy) that have come within far less than that of each
+        # other then continue bit for bit alike, instead of letting contacts amplify a rounding difference
+        # until the IK settles on another, equivalent arm or hip solution.
+        q = self._snapped(self.configuration.q, prev)
+        self.configuration.update(q)
+        return q

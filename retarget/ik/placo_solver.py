@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import logging
 import os
-import time
 import warnings
 from collections.abc import Mapping, Sequence
 from typing import Unpack
@@ -59,7 +58,6 @@ from robostriker.retarget.ik.frame_solver import (
     PROGRESS,
     VIOLATION_TOL,
     FrameRetargeter,
-    IKResult,
     SolverOptions,
     SolverProblem,
     geoms_of_bodies,
@@ -737,66 +735,38 @@ class PlacoRetargeter(FrameRetargeter):
         out[7:] = np.clip(out[7:], self._lower, self._upper)
         return out
 
-    def solve(
-        self,
-        targets: TargetSet,
-        *,
-        q_init: FloatArray,
-        cost_scale: Mapping[str, FloatArray] | None = None,
-        reference: FloatArray | None = None,
-    ) -> IKResult:
-        """Solve every frame, warm-started from the previous one, or from a reference.
+    # -- The frame loop's steps (see FrameRetargeter.solve; placo's QP has no solution even with the holds
+    # and the pushes relaxed: RuntimeError) ----------------------------------------------------------------
 
-        Args:
-            targets: The per-frame targets.
-            q_init: (nq,) configuration (MuJoCo layout) to start the first frame from.
-            cost_scale: Target name -> (T,) factor on that target's weights; ``inf`` holds the target
-                exactly at that frame (used for locked stance soles).
-            reference: (T, nq) configurations (MuJoCo layout) of the smoothing pass, as in
-                :meth:`~.mink_solver.MinkRetargeter.solve`: each frame starts there and ``smooth_cost`` pulls
-                its joints there.
+    label = "placo IK"
 
-        Returns:
-            The trajectory in MuJoCo's layout.
+    @property
+    def _solver_nq(self) -> int:
+        return int(self._pin.nq)
 
-        Raises:
-            RuntimeError: placo's QP has no solution even with the holds and the pushes relaxed.
-        """
-        pos, rot_w, scale, hold = self._pack_targets(targets, dict(cost_scale or {}))
-        T = len(pos)
-        self._check_reference(reference, T)
-        ref_pin = None if reference is None else self.to_pinocchio(np.asarray(reference, dtype=np.float64))
-        q_pin = np.empty((T, self._pin.nq))
-        iters = np.empty(T, dtype=np.int64)
-        q0 = self.to_pinocchio(np.asarray(q_init, dtype=np.float64))
+    def _prepare(self, targets: TargetSet, cost_scale: dict[str, FloatArray]) -> int:
+        self._packed = self._pack_targets(targets, cost_scale)
+        return len(self._packed[0])
+
+    def _set_frame(self, t: int, *, held: bool) -> None:
+        pos, rot_w, scale, hold = self._packed
+        self._set_frame_targets(
+            pos[t], rot_w[t], scale[t], hold[t] if held else np.zeros(len(self.names), dtype=bool)
+        )
+
+    def _set_anchor(self, prev: FloatArray | None) -> None:
+        self._anchor = None if prev is None else prev[7:]
+
+    def _start(self, q_init: FloatArray) -> None:
+        q0 = self.to_pinocchio(q_init)
         q0[3:7] /= np.linalg.norm(q0[3:7])
         self._set_state(q0)
-        self._counts = {"relaxed": 0, "unheld": 0}
-        start = time.perf_counter()
-        for t in range(T):
-            if t == 0:
-                # The first frame starts from the rest pose, far from any held pose: it is solved with
-                # weights only, and without a velocity band.
-                self._set_frame_targets(pos[t], rot_w[t], scale[t], np.zeros(len(self.names), dtype=bool))
-                self._anchor = None
-                self._set_prediction(None if ref_pin is None else ref_pin[0])
-                if ref_pin is not None:
-                    self._set_state(ref_pin[0])
-                iters[t] = self._iterate(self.config.first_frame_iters)
-            else:
-                self._set_frame_targets(pos[t], rot_w[t], scale[t], hold[t])
-                self._anchor = q_pin[t - 1, 7:]
-                if ref_pin is not None:
-                    # The smoothing pass: start at the reference, which the joints are pulled towards.
-                    self._set_prediction(ref_pin[t])
-                    self._set_state(ref_pin[t])
-                    iters[t] = self._iterate(self.config.max_iters, fallback=q_pin[t - 1].copy())
-                elif self.config.extrapolate and t >= 2:
-                    # The constant-velocity prediction: at mocap rates the motion between frames is
-                    # smooth, so the first QP step starts much closer to the solution from there.
-                    self._set_state(self._extrapolate(q_pin[t - 2], q_pin[t - 1]))
-                    iters[t] = self._iterate(self.config.max_iters, fallback=q_pin[t - 1].copy())
-                else:
-                    iters[t] = self._iterate(self.config.max_iters)
-            q_pin[t] = self.robot.state.q
-        return self._result(self.to_mujoco(q_pin), iters, time.perf_counter() - start, label="placo IK")
+
+    def _frame_solution(self, prev: FloatArray | None) -> FloatArray:
+        return np.array(self.robot.state.q, dtype=np.float64)
+
+    def _to_solver(self, qpos: FloatArray) -> FloatArray:
+        return self.to_pinocchio(qpos)
+
+    def _to_mujoco(self, q: FloatArray) -> FloatArray:
+        return self.to_mujoco(q)
