@@ -5,17 +5,25 @@ A run folder keeps its checkpoints as ``checkpoints/model_<iteration>.pt`` and o
 iteration. Rows are appended and synced one at a time; a run killed after its last checkpoint leaves rows
 that the resumed run first cuts off (:func:`truncate_metrics`), so the file again holds exactly the
 iterations the run has done.
+
+A run asked to stop (SIGTERM, as ``timeout`` sends at the end of a budget, or Ctrl-C) finishes the iteration
+it is in, writes a checkpoint of it and returns, so that a budgeted run loses no work; a second request
+stops it at once.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
+import logging
 import math
 import os
 import re
-from collections.abc import Callable, Mapping, Sequence
+import signal
+import threading
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -136,6 +144,31 @@ def open_run(
     return cfg, None
 
 
+@contextlib.contextmanager
+def stop_requests() -> Iterator[list[int]]:
+    """While active, SIGTERM and SIGINT only record themselves in the yielded list (the signal numbers),
+    and restore the previous handlers, so that a second signal acts as it would have. Outside the main
+    thread, where Python cannot take signals, the list stays empty."""
+    requests: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield requests
+        return
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
+
+    def record(signum: int, _frame: object) -> None:
+        requests.append(signum)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+    for sig in previous:
+        signal.signal(sig, record)
+    try:
+        yield requests
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def run_iterations(
     run: Path,
     *,
@@ -152,7 +185,8 @@ def run_iterations(
 ) -> Path:
     """The loop every trainer runs: iterations ``start + 1 .. iterations``, each row appended to
     ``metrics.csv`` and its finite float figures written to TensorBoard under ``tag/``, a checkpoint
-    (``save``) and the learning curve (``plot``) every ``save_every`` iterations and at the last one.
+    (``save``) and the learning curve (``plot``) every ``save_every`` iterations and at the last one, and
+    at the iteration during which a stop was asked for (see the module docstring).
 
     Returns:
         The newest checkpoint (``last`` when no iteration was left).
@@ -164,18 +198,28 @@ def run_iterations(
 
     writer = SummaryWriter(str(run / "tb"), purge_step=start + 1 if start else None)
     try:
-        for it in range(start + 1, iterations + 1):
-            row = dict(iteration(it))
-            append_row(run / METRICS_FILE, row, columns)
-            for key, value in row.items():
-                if key != "iteration" and isinstance(value, float) and math.isfinite(value):
-                    writer.add_scalar(f"{tag}/{key}", value, it)
-            if on_iteration is not None:
-                on_iteration(row)
-            if it % save_every == 0 or it == iterations:
-                writer.flush()
-                last = save(it)
-                plot()
+        with stop_requests() as stop:
+            for it in range(start + 1, iterations + 1):
+                row = dict(iteration(it))
+                append_row(run / METRICS_FILE, row, columns)
+                for key, value in row.items():
+                    if key != "iteration" and isinstance(value, float) and math.isfinite(value):
+                        writer.add_scalar(f"{tag}/{key}", value, it)
+                if on_iteration is not None:
+                    on_iteration(row)
+                if it % save_every == 0 or it == iterations or stop:
+                    writer.flush()
+                    last = save(it)
+                    plot()
+                if stop:
+                    logging.getLogger(__name__).warning(
+                        "%s: stopped by %s after iteration %d, checkpoint saved; --resume %s continues it",
+                        run,
+                        signal.Signals(stop[0]).name,
+                        it,
+                        run,
+                    )
+                    break
     finally:
         writer.close()
     if last is None:
@@ -200,7 +244,6 @@ def begin_run(
         The iteration to continue from, and the columns new rows must follow.
     """
     import json
-    import logging
 
     if newest is not None:
         start = load(newest)
