@@ -334,3 +334,36 @@ def test_a_run_saved_before_the_mjlab_defaults_resumes_with_its_own_reward(
     resumed = read_config(run)
     assert resumed.env.reward.form == "root" and resumed.env.termination.form == "root"
     assert [it for it, _ in checkpoints(run)] == [1, 2]
+
+
+def test_sigterm_saves_the_iteration_it_interrupts_and_the_run_resumes_from_it(
+    library: Path, tmp_path: Path
+) -> None:
+    """A run stopped by SIGTERM (a ``timeout`` budget) loses no iteration: it saves the one it finished,
+    exits cleanly, and ``--resume`` goes on from there."""
+    import signal
+    import time
+
+    run = tmp_path / "budget"
+    cmd = _cli("train", "tracker", str(library), "--version", "v1.0.0", "-o", str(run))
+    cmd += ["--envs", "8", "--iterations", "200", "--save-every", "100", "--seed", "5", "--threads", "1"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 180.0
+    while len(read_metrics(run) if (run / "metrics.csv").exists() else []) < 2:
+        assert proc.poll() is None and time.monotonic() < deadline, "the run ended before two iterations"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    done = len(read_metrics(run))
+    assert 2 <= done < 100 and checkpoints(run)[-1][0] == done, (done, checkpoints(run))
+    assert "stopped by SIGTERM" in err
+    resumed = subprocess.run(
+        _cli("train", "tracker", "--resume", str(run), "--iterations", str(done + 1), "--threads", "1"),
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert len(read_metrics(run)) == done + 1
