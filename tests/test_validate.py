@@ -146,6 +146,16 @@ def test_each_fault_is_caught_by_its_check(fault: Callable[[np.ndarray], None], 
     assert result.detail
 
 
+def test_a_leap_out_of_the_first_frame_is_named_as_a_rest_pose() -> None:
+    def rest_first(q: np.ndarray) -> None:
+        q[0, 0] -= 1.0
+
+    detail = validate_clip(_with_qpos(rest_first)).check("teleport").detail
+    assert "after frame 0" in detail and "rest pose" in detail and "--keep-rest-pose" in detail
+    # A jump in the middle of the clip is not a rest pose.
+    assert "rest pose" not in validate_clip(_with_qpos(_teleport)).check("teleport").detail
+
+
 def test_arm_in_torso_names_the_geoms(clean: RobotClip) -> None:
     result = validate_clip(_with_qpos(_arm_in_torso)).check("self_penetration")
     assert result.value is not None and result.value > 0.04

@@ -430,6 +430,17 @@ def _check_chatter(ctx: _Context, cfg: ChatterConfig) -> CheckResult:
     )
 
 
+def _calm_after_first(
+    speed: FloatArray, root_speed: FloatArray, spin: FloatArray, cfg: TeleportConfig
+) -> bool:
+    """Whether every step after the first stays within the teleport limits."""
+    return bool(
+        speed[1:].max(initial=0.0) <= cfg.max_body_speed
+        and root_speed[1:].max(initial=0.0) <= cfg.max_root_speed
+        and spin[1:].max(initial=0.0) <= cfg.max_root_angular_speed
+    )
+
+
 def _check_teleport(ctx: _Context, cfg: TeleportConfig) -> CheckResult:
     clip = ctx.clip
     if clip.num_frames < 2:
@@ -442,21 +453,30 @@ def _check_teleport(ctx: _Context, cfg: TeleportConfig) -> CheckResult:
     q = rot.normalize(clip.root_quat)
     spin_t = rot.angle(rot.mul(q[1:], rot.conj(q[:-1]))) * clip.fps
     ts = int(np.argmax(spin_t))
-    problems = []
+    problems, frames = [], []
     if body_speed > cfg.max_body_speed:
+        frames.append(int(t))
         problems.append(
             f"{clip.body_names[b]} jumps {body_speed / clip.fps:.3g} m ({body_speed:.3g} m/s) "
             f"after {ctx.at(int(t))}"
         )
     if root_speed_t[tr] > cfg.max_root_speed:
+        frames.append(tr)
         problems.append(
             f"pelvis jumps {root_speed_t[tr] / clip.fps:.3g} m ({root_speed_t[tr]:.3g} m/s, limit "
             f"{cfg.max_root_speed:g}) after {ctx.at(tr)}"
         )
     if spin_t[ts] > cfg.max_root_angular_speed:
+        frames.append(ts)
         problems.append(
             f"pelvis turns {spin_t[ts] / clip.fps:.3g} rad ({spin_t[ts]:.3g} rad/s, limit "
             f"{cfg.max_root_angular_speed:g}) after {ctx.at(ts)}"
+        )
+    if problems and set(frames) == {0} and _calm_after_first(speed, root_speed_t, spin_t, cfg):
+        # Exporters that store the rest pose as frame 0 leave exactly this: one leap into the take.
+        problems.append(
+            "only the first frame jumps: a rest pose written before the take? (`robostriker retarget` drops "
+            "one unless --keep-rest-pose)"
         )
     detail = (
         "; ".join(problems)
