@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -140,3 +141,18 @@ def test_a_match_between_two_runs_renders(warm: Path, tmp_path: Path) -> None:
     except RenderUnavailable as exc:
         pytest.skip(f"no OpenGL backend for offscreen rendering: {exc}")
     assert out.read_bytes()[4:8] == b"ftyp"
+
+
+def test_a_selfplay_entrant_loads_after_its_warmup_folder_has_moved(warm: Path, tmp_path: Path) -> None:
+    """A self-play run keeps its warm-up's config, so its agents can box without the warm-up folder."""
+    from robostriker.strategy.bouts.entrant import load_entrant
+    from robostriker.strategy.selfplay.train import selfplay
+
+    moved_warm = tmp_path / "warm_copy"
+    shutil.copytree(warm, moved_warm)
+    selfplay(config(moved_warm, algo="naive-sp", iterations=1), tmp_path / "naive")
+    obs = np.zeros((3, 12 + 93))
+    before = load_entrant(tmp_path / "naive").act(obs)
+    shutil.rmtree(moved_warm)
+    after = load_entrant(tmp_path / "naive").act(obs)
+    np.testing.assert_array_equal(after, before)

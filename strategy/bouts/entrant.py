@@ -132,9 +132,10 @@ def _kind(run: Path) -> str:
 def _selfplay_entrant(run: Path, *, checkpoint: str | None, name: str | None) -> Entrant:
     from robostriker.strategy.selfplay.train import CHECKPOINT_FORMAT as SELFPLAY_FORMAT
     from robostriker.strategy.selfplay.train import read_config as read_selfplay_config
+    from robostriker.strategy.selfplay.train import warmup_config_of
 
     cfg = read_selfplay_config(run)
-    warm = read_config(cfg.warmup)
+    warm = warmup_config_of(run)
     path, payload = _checkpoint(run, checkpoint, SELFPLAY_FORMAT, "self-play")
     skills, num_actions = _low_level(warm)
     # The first agent plays: its best response, or the average policy it fitted.

@@ -64,7 +64,7 @@ from robostriker.strategy.selfplay.nfsp import (
 )
 from robostriker.strategy.warmup.amp import AmpDiscriminator
 from robostriker.strategy.warmup.train import CHECKPOINT_FORMAT as WARMUP_FORMAT
-from robostriker.strategy.warmup.train import check_skills, real_transitions
+from robostriker.strategy.warmup.train import WarmupConfig, check_skills, real_transitions
 from robostriker.strategy.warmup.train import read_config as read_warmup_config
 
 logger = logging.getLogger(__name__)
@@ -199,6 +199,22 @@ def read_config(run_dir: str | os.PathLike[str]) -> SelfPlayTrainConfig:
         return configio.from_dict(SelfPlayTrainConfig, data["selfplay"])
     except (KeyError, ValueError, TypeError) as exc:
         raise InputError(f"unreadable run config: {exc}", path=path) from None
+
+
+def warmup_config_of(run_dir: str | os.PathLike[str]) -> WarmupConfig:
+    """The config of the warm-up run a self-play run started from: the copy in its ``config.json``, or
+    (for runs made before the copy was kept) the warm-up folder's."""
+    path = Path(run_dir) / CONFIG_FILE
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"unreadable run config: {exc}", path=path) from None
+    if "warmup" not in data:
+        return read_warmup_config(read_config(run_dir).warmup)
+    try:
+        return configio.from_dict(WarmupConfig, data["warmup"])
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"unreadable warm-up config in the run config: {exc}", path=path) from None
 
 
 def build(cfg: SelfPlayTrainConfig) -> SelfPlayTrainer:
@@ -490,7 +506,13 @@ def selfplay(
         run,
         newest,
         load=lambda path: load_checkpoint(path, t),
-        config=lambda: {"kind": RUN_KIND, "selfplay": configio.to_dict(resolved)},
+        # The warm-up's config is kept beside the run's own, so that the run's agents can box (an
+        # entrant) after the warm-up folder has moved.
+        config=lambda: {
+            "kind": RUN_KIND,
+            "selfplay": configio.to_dict(resolved),
+            "warmup": configio.to_dict(read_warmup_config(resolved.warmup)),
+        },
         columns=METRIC_COLUMNS,
     )
     for a in t.agents:
