@@ -24,10 +24,11 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from robostriker.skills.latent.model import LatentSkillModel, normalise
+from robostriker.skills.latent.model import LatentSkillModel
 from robostriker.strategy.arena.arena import GOAL_DIM, Arena, ArenaConfig
 from robostriker.strategy.selfplay.competitive import CompetitiveRewardConfig, competitive_reward
 from robostriker.strategy.warmup.amp import AmpDiscriminator, amp_observation
+from robostriker.strategy.warmup.env import blended_reward, decode_actions
 from robostriker.strategy.warmup.rewards import StrikeState, TaskRewardConfig, task_reward
 
 #: An opponent policy: (M, 12 + 93) observations -> (M, 29) joint actions.
@@ -50,20 +51,6 @@ class SelfPlayEnvConfig:
     task_weight: float = 0.8
     style_weight: float = 0.2
     joint_space: bool = False
-
-
-def _strike(state: Any, k: int) -> StrikeState:
-    """Robot ``k``'s strike state against the other's torso, from the arena's gathered state."""
-    return StrikeState(
-        root_pos_w=state.qpos[:, k, :3],
-        root_quat=state.qpos[:, k, 3:7],
-        root_vel_w=state.qvel[:, k, :3],
-        fist_pos_w=state.fist_pos_w[:, k],
-        fist_vel_w=state.fist_vel_w[:, k],
-        fist_force=state.fist_force[:, k],
-        target_pos_w=state.torso_pos_w[:, 1 - k],
-        target_vel_w=state.torso_vel_w[:, 1 - k],
-    )
 
 
 class SelfPlayEnv(VecEnv):
@@ -135,22 +122,13 @@ class SelfPlayEnv(VecEnv):
     def get_observations(self) -> TensorDict:
         return self._obs
 
-    def _learner_actions(self, actions: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 29) the learner's joint actions and (N, d) the codes (or joint actions) it played."""
-        if self.env_cfg.joint_space:
-            a = actions.detach().double().numpy()
-            return a, a.astype(np.float32)
-        assert self.skills is not None
-        proprio = self._obs["actor"][:, GOAL_DIM:]
-        with torch.inference_mode():
-            z = normalise(actions.detach().float() + self.skills.prior_dist(proprio).mode())
-            return self.skills.decode(proprio, z).double().numpy(), z.numpy()
-
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
         n = self.num_envs
         both = self._both_obs()
         joint = np.zeros((n, 2, 29))
-        joint[:, 0], codes = self._learner_actions(actions)
+        joint[:, 0], codes = decode_actions(
+            self.skills, self._obs["actor"][:, GOAL_DIM:], actions, joint_space=self.env_cfg.joint_space
+        )
         for j in np.unique(self.opponent_index):
             sel = self.opponent_index == j
             joint[sel, 1] = self._opponents[int(j)](both[sel, 1])
@@ -159,7 +137,7 @@ class SelfPlayEnv(VecEnv):
         ended = self.arena.step(joint)
         self.last_ended = ended
         s = self.arena.sim.state
-        me, them = _strike(s, 0), _strike(s, 1)
+        me, them = StrikeState.of_robot(s, 0), StrikeState.of_robot(s, 1)
         r_task, terms = task_reward(me, self.env_cfg.task)
         done_now = np.zeros(n, dtype=bool)
         done_now[ended.arena] = True
@@ -177,9 +155,16 @@ class SelfPlayEnv(VecEnv):
         )
         self.last_transitions = np.concatenate((self._amp_prev, self._amp_now()), axis=-1)
         r_style = self.discriminator.reward(torch.from_numpy(self.last_transitions)).double().numpy()
-        cfg, lam = self.env_cfg, self.task_share
+        cfg = self.env_cfg
         reward = (
-            lam * (cfg.task_weight * r_task + cfg.style_weight * r_style) + (1.0 - lam) * r_style + r_comp
+            blended_reward(
+                r_task,
+                r_style,
+                share=self.task_share,
+                task_weight=cfg.task_weight,
+                style_weight=cfg.style_weight,
+            )
+            + r_comp
         )
         decided = ended.down.any(axis=1) | ended.out.any(axis=1)
         failed = np.zeros(n, dtype=bool)

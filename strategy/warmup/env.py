@@ -46,6 +46,29 @@ class WarmupEnvConfig:
     joint_space: bool = False
 
 
+def decode_actions(
+    skills: LatentSkillModel | None, proprio: torch.Tensor, actions: torch.Tensor, *, joint_space: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 29) joint actions from a learner's (N, d) actions, and the (N, d) codes it played: a residual
+    over the prior's mode at ``proprio``, normalised and decoded, or (``joint_space``) the joint actions
+    themselves."""
+    if joint_space:
+        a = actions.detach().double().numpy()
+        return a, a.astype(np.float32)
+    if skills is None:
+        raise ValueError("skills: expected a Stage II model for latent actions, got None")
+    with torch.inference_mode():
+        z = normalise(actions.detach().float() + skills.prior_dist(proprio).mode())
+        return skills.decode(proprio, z).double().numpy(), z.numpy()
+
+
+def blended_reward(
+    r_task: np.ndarray, r_style: np.ndarray, *, share: float, task_weight: float, style_weight: float
+) -> np.ndarray:
+    """``lambda (w_task r_task + w_style r_style) + (1 - lambda) r_style``, ``lambda`` = ``share``."""
+    return share * (task_weight * r_task + style_weight * r_style) + (1.0 - share) * r_style
+
+
 class WarmupEnv(VecEnv):
     """N arenas, the red robot learning against the held blue one (see the module docstring).
 
@@ -98,42 +121,23 @@ class WarmupEnv(VecEnv):
     def get_observations(self) -> TensorDict:
         return self._obs
 
-    def _red_actions(self, actions: torch.Tensor) -> np.ndarray:
-        """(N, 29) the red robot's joint actions from the policy's actions."""
-        if self.env_cfg.joint_space:
-            return actions.detach().double().numpy()
-        assert self.skills is not None
-        proprio = self._obs["actor"][:, GOAL_DIM:]
-        with torch.inference_mode():
-            z_p = self.skills.prior_dist(proprio).mode()
-            z = normalise(actions.detach().float() + z_p)
-            return self.skills.decode(proprio, z).double().numpy()
-
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
         n = self.num_envs
         joint = np.zeros((n, 2, 29))
-        joint[:, 0] = self._red_actions(actions)
+        joint[:, 0], _ = decode_actions(
+            self.skills, self._obs["actor"][:, GOAL_DIM:], actions, joint_space=self.env_cfg.joint_space
+        )
         ended = self.arena.step(joint)
         self.last_ended = ended
         # The arena does not restart ended bouts by itself here, so this is the state every step produced,
         # the last step of an ended episode included.
-        s = self.arena.sim.state
-        strike = StrikeState(
-            root_pos_w=s.qpos[:, 0, :3],
-            root_quat=s.qpos[:, 0, 3:7],
-            # MuJoCo keeps the free joint's linear velocity in the world frame.
-            root_vel_w=s.qvel[:, 0, :3],
-            fist_pos_w=s.fist_pos_w[:, 0],
-            fist_vel_w=s.fist_vel_w[:, 0],
-            fist_force=s.fist_force[:, 0],
-            target_pos_w=s.torso_pos_w[:, 1],
-            target_vel_w=s.torso_vel_w[:, 1],
-        )
-        r_task, terms = task_reward(strike, self.env_cfg.task)
+        r_task, terms = task_reward(StrikeState.of_robot(self.arena.sim.state, 0), self.env_cfg.task)
         self.last_transitions = np.concatenate((self._amp_prev, self._amp_now()), axis=-1)
         r_style = self.discriminator.reward(torch.from_numpy(self.last_transitions)).double().numpy()
-        cfg, lam = self.env_cfg, self.task_share
-        reward = lam * (cfg.task_weight * r_task + cfg.style_weight * r_style) + (1.0 - lam) * r_style
+        cfg = self.env_cfg
+        reward = blended_reward(
+            r_task, r_style, share=self.task_share, task_weight=cfg.task_weight, style_weight=cfg.style_weight
+        )
         red_lost = ended.down[:, 0] | ended.out[:, 0]
         failed = np.zeros(n, dtype=bool)
         timed_out = np.zeros(n, dtype=bool)

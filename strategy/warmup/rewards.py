@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from robostriker.strategy.arena.sim import ArenaState
 from robostriker.strategy.metrics import heading_w
 
 FloatArray = NDArray[np.float64]
@@ -75,6 +76,22 @@ class StrikeState:
     fist_force: FloatArray
     target_pos_w: FloatArray
     target_vel_w: FloatArray
+
+    @classmethod
+    def of_robot(cls, state: ArenaState, robot: int) -> StrikeState:
+        """Robot ``robot``'s (0 red, 1 blue) strike state against the other's torso, from the arena's
+        gathered state."""
+        return cls(
+            root_pos_w=state.qpos[:, robot, :3],
+            root_quat=state.qpos[:, robot, 3:7],
+            # MuJoCo keeps the free joint's linear velocity in the world frame.
+            root_vel_w=state.qvel[:, robot, :3],
+            fist_pos_w=state.fist_pos_w[:, robot],
+            fist_vel_w=state.fist_vel_w[:, robot],
+            fist_force=state.fist_force[:, robot],
+            target_pos_w=state.torso_pos_w[:, 1 - robot],
+            target_vel_w=state.torso_vel_w[:, 1 - robot],
+        )
 
 
 def _sigmoid(x: FloatArray) -> FloatArray:
