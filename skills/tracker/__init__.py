@@ -1,7 +1,7 @@
 """Stage I: a DeepMimic-style PPO policy that tracks the clips of a library release.
 
 - :mod:`.reference`: the reference motion of a release, on the control grid;
-- :mod:`.sim`: the G1 scene and batched MuJoCo stepping on a thread pool;
+- :mod:`.sim`: the G1 scene and batched MuJoCo stepping, on the thread pool of :mod:`.pool`;
 - :mod:`.observations`, :mod:`.tracking`: the policy's observation and the tracking reward and errors;
 - :mod:`.sampling`, :mod:`.randomization`: adaptive start times and domain randomisation;
 - :mod:`.env`: the tracking environment (an rsl-rl ``VecEnv``);

@@ -13,9 +13,6 @@ observations and rewards that follow are computed once for the whole batch in nu
 from __future__ import annotations
 
 import logging
-import os
-from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import mujoco
@@ -24,6 +21,7 @@ from numpy.typing import NDArray
 
 from robostriker.mocap import rotations as rot
 from robostriker.retarget.robot import g1_model
+from robostriker.skills.tracker.pool import ChunkPool
 
 logger = logging.getLogger(__name__)
 
@@ -130,14 +128,9 @@ class BatchedSim:
         self.num_envs = num_envs
         self.models = [_copy_model(base) for _ in range(num_envs)]
         self.datas = [mujoco.MjData(m) for m in self.models]
-        if threads is None:
-            threads = (
-                len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-            )
-        self.threads = max(1, min(threads, num_envs))
-        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
-        bounds = np.linspace(0, num_envs, self.threads + 1).astype(int)
-        self._chunks = [range(bounds[i], bounds[i + 1]) for i in range(self.threads)]
+        self._workers = ChunkPool(num_envs, threads)
+        self.threads = self._workers.threads
+        self._map = self._workers.map
 
         nb = base.nbody - 1
         self.state = SimState(
@@ -179,16 +172,7 @@ class BatchedSim:
         self._geom_kind = kind
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
-
-    def _map(self, fn: Callable[..., None], *args: object) -> None:
-        if self._pool is None:
-            fn(self._chunks[0], *args)
-            return
-        for f in [self._pool.submit(fn, chunk, *args) for chunk in self._chunks]:
-            f.result()
+        self._workers.close()
 
     # Stepping ----------------------------------------------------------------------------------------
 

@@ -11,9 +11,6 @@ than the soles touches the floor.
 
 from __future__ import annotations
 
-import os
-from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import mujoco
@@ -21,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robostriker.mocap import rotations as rot
+from robostriker.skills.tracker.pool import ChunkPool
 from robostriker.skills.tracker.sim import DECIMATION
 from robostriker.strategy.arena.scene import PREFIXES, RobotSlices, robot_slices
 
@@ -73,14 +71,9 @@ class ArenaSim:
             robot_slices(model, PREFIXES[1]),
         )
         self.datas = [mujoco.MjData(model) for _ in range(num_arenas)]
-        if threads is None:
-            threads = (
-                len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-            )
-        self.threads = max(1, min(threads, num_arenas))
-        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
-        bounds = np.linspace(0, num_arenas, self.threads + 1).astype(int)
-        self._chunks = [range(bounds[i], bounds[i + 1]) for i in range(self.threads)]
+        self._workers = ChunkPool(num_arenas, threads)
+        self.threads = self._workers.threads
+        self._map = self._workers.map
         n = num_arenas
         self.state = ArenaState(
             qpos=np.zeros((n, 2, 36)),
@@ -125,16 +118,7 @@ class ArenaSim:
         self._com = np.zeros((n, 2, 3))
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
-
-    def _map(self, fn: Callable[..., None], *args: object) -> None:
-        if self._pool is None:
-            fn(self._chunks[0], *args)
-            return
-        for f in [self._pool.submit(fn, chunk, *args) for chunk in self._chunks]:
-            f.result()
+        self._workers.close()
 
     def step(self, ctrl: FloatArray, *, nstep: int = DECIMATION) -> None:
         """Apply (N, 2, 29) joint targets [rad], each robot's in the official joint order, for ``nstep``
