@@ -42,6 +42,29 @@ def checkpoints(run_dir: str | os.PathLike[str]) -> list[tuple[int, Path]]:
     return sorted(found)
 
 
+def read_run_config(run_dir: str | os.PathLike[str], cls: type[C], *, kind: str, label: str) -> C:
+    """The ``cls`` config that a trainer of ``kind`` saved in a run folder's ``config.json`` (under the key
+    ``kind``); ``label`` names the kind of run in the errors (``"warm-up"``, ...).
+
+    Raises:
+        InputError: No ``config.json``, a run of another kind, or a config that does not parse.
+    """
+    import json
+
+    from robostriker.skills import configio
+
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise InputError(f"not a {label} run folder (no config.json)", path=Path(run_dir))
+    try:
+        data = json.loads(path.read_text())
+        if data.get("kind") != kind:
+            raise InputError(f"not a {label} run (its kind is {data.get('kind', 'tracker')!r})", path=path)
+        return configio.from_dict(cls, data[kind])
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"unreadable run config: {exc}", path=path) from None
+
+
 def checkpoint_path(run_dir: str | os.PathLike[str], iteration: int) -> Path:
     return Path(run_dir) / "checkpoints" / f"model_{iteration:06d}.pt"
 

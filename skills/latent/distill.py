@@ -53,6 +53,7 @@ from robostriker.skills.runlog import (
     checkpoints,
     open_run,
     prune_checkpoints,
+    read_run_config,
     run_iterations,
 )
 from robostriker.skills.tracker.env import TrackingEnv
@@ -181,18 +182,7 @@ class Student:
 
 def read_config(run_dir: str | os.PathLike[str]) -> DistillConfig:
     """The :class:`DistillConfig` saved in a distillation run folder."""
-    path = Path(run_dir) / CONFIG_FILE
-    if not path.is_file():
-        raise InputError("not a distillation run folder (no config.json)", path=Path(run_dir))
-    try:
-        data = json.loads(path.read_text())
-        if data.get("kind") != RUN_KIND:
-            raise InputError(
-                f"not a distillation run (its kind is {data.get('kind', 'tracker')!r})", path=path
-            )
-        return configio.from_dict(DistillConfig, data["distill"])
-    except (KeyError, ValueError, TypeError) as exc:
-        raise InputError(f"unreadable run config: {exc}", path=path) from None
+    return read_run_config(run_dir, DistillConfig, kind=RUN_KIND, label="distillation")
 
 
 def build(cfg: DistillConfig) -> Student:

@@ -49,6 +49,7 @@ from robostriker.skills.runlog import (
     checkpoint_path,
     open_run,
     prune_checkpoints,
+    read_run_config,
     resolve_checkpoint,
     run_iterations,
 )
@@ -189,16 +190,8 @@ class SelfPlayTrainer:
 
 
 def read_config(run_dir: str | os.PathLike[str]) -> SelfPlayTrainConfig:
-    path = Path(run_dir) / CONFIG_FILE
-    if not path.is_file():
-        raise InputError("not a self-play run folder (no config.json)", path=Path(run_dir))
-    try:
-        data = json.loads(path.read_text())
-        if data.get("kind") != RUN_KIND:
-            raise InputError(f"not a self-play run (its kind is {data.get('kind', 'tracker')!r})", path=path)
-        return configio.from_dict(SelfPlayTrainConfig, data["selfplay"])
-    except (KeyError, ValueError, TypeError) as exc:
-        raise InputError(f"unreadable run config: {exc}", path=path) from None
+    """The :class:`SelfPlayTrainConfig` saved in a self-play run folder."""
+    return read_run_config(run_dir, SelfPlayTrainConfig, kind=RUN_KIND, label="self-play")
 
 
 def warmup_config_of(run_dir: str | os.PathLike[str]) -> WarmupConfig:

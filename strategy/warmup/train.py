@@ -17,7 +17,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
-import json
 import logging
 import os
 import time
@@ -43,6 +42,7 @@ from robostriker.skills.runlog import (
     checkpoint_path,
     open_run,
     prune_checkpoints,
+    read_run_config,
     run_iterations,
 )
 from robostriker.skills.tracker.reference import ReferenceMotion
@@ -203,16 +203,8 @@ def build(cfg: WarmupConfig) -> Trainer:
 
 
 def read_config(run_dir: str | os.PathLike[str]) -> WarmupConfig:
-    path = Path(run_dir) / CONFIG_FILE
-    if not path.is_file():
-        raise InputError("not a warm-up run folder (no config.json)", path=Path(run_dir))
-    try:
-        data = json.loads(path.read_text())
-        if data.get("kind") != RUN_KIND:
-            raise InputError(f"not a warm-up run (its kind is {data.get('kind', 'tracker')!r})", path=path)
-        return configio.from_dict(WarmupConfig, data["warmup"])
-    except (KeyError, ValueError, TypeError) as exc:
-        raise InputError(f"unreadable run config: {exc}", path=path) from None
+    """The :class:`WarmupConfig` saved in a warm-up run folder."""
+    return read_run_config(run_dir, WarmupConfig, kind=RUN_KIND, label="warm-up")
 
 
 def _save(run: Path, it: int, t: Trainer) -> Path:
