@@ -9,6 +9,7 @@ gradient norm 1.0. Those are the defaults here.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -98,3 +99,12 @@ def runner_dict(cfg: PPOConfig) -> dict[str, Any]:
         },
         "multi_gpu": None,
     }
+
+
+def restore_ppo(alg: Any, saved: Mapping[str, Any]) -> None:
+    """Load rsl-rl-lib's PPO (``alg``) from a checkpoint entry with its ``"alg"`` state and the adaptive
+    ``"learning_rate"`` it had reached, which PPO keeps beside its optimiser and must be put back in both."""
+    alg.load(saved["alg"], None, strict=True)
+    alg.learning_rate = saved["learning_rate"]
+    for group in alg.optimizer.param_groups:
+        group["lr"] = alg.learning_rate

@@ -43,7 +43,7 @@ from robostriker.mocap.errors import InputError
 from robostriker.retarget.library.store import open_library
 from robostriker.skills import configio
 from robostriker.skills.curves import plot_learning_curve
-from robostriker.skills.ppo_config import PPOConfig, runner_dict
+from robostriker.skills.ppo_config import PPOConfig, restore_ppo, runner_dict
 from robostriker.skills.runlog import (
     begin_run,
     checkpoint_path,
@@ -256,10 +256,7 @@ def _save_checkpoint(run_dir: Path, iteration: int, env: TrackingEnv, alg: PPO, 
 def load_checkpoint(path: Path, env: TrackingEnv | None, alg: PPO) -> int:
     """Restore a checkpoint into ``alg`` (and ``env`` when given); returns its iteration."""
     payload = torch.load(path, weights_only=False, map_location="cpu")
-    alg.load(payload["alg"], None, strict=True)
-    alg.learning_rate = payload["learning_rate"]
-    for group in alg.optimizer.param_groups:
-        group["lr"] = alg.learning_rate
+    restore_ppo(alg, payload)
     if env is not None:
         env.load_state_dict(payload["env"])
         torch.set_rng_state(payload["torch_rng"])

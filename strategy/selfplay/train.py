@@ -43,7 +43,7 @@ from robostriker.mocap.errors import InputError
 from robostriker.skills import configio
 from robostriker.skills.curves import Panel, plot_learning_curve
 from robostriker.skills.latent.model import LatentSkillModel, normalise
-from robostriker.skills.ppo_config import runner_dict
+from robostriker.skills.ppo_config import restore_ppo, runner_dict
 from robostriker.skills.runlog import (
     begin_run,
     checkpoint_path,
@@ -241,10 +241,7 @@ def build(cfg: SelfPlayTrainConfig) -> SelfPlayTrainer:
         with contextlib.redirect_stdout(out):
             alg = PPO.construct_algorithm(env.get_observations(), env, runner_dict(ppo), "cpu")
         if cfg.algo != "no-warmup":
-            alg.load(payload["alg"], None, strict=True)
-            alg.learning_rate = payload["learning_rate"]
-            for group in alg.optimizer.param_groups:
-                group["lr"] = alg.learning_rate
+            restore_ppo(alg, payload)
         d = env.num_actions
         agents.append(
             Agent(
@@ -457,10 +454,7 @@ def load_checkpoint(path: Path, t: SelfPlayTrainer) -> int:
     if payload.get("format") != CHECKPOINT_FORMAT:
         raise InputError(f"not a self-play checkpoint (format {payload.get('format')!r})", path=path)
     for a, saved in zip(t.agents, payload["agents"], strict=True):
-        a.alg.load(saved["alg"], None, strict=True)
-        a.alg.learning_rate = saved["learning_rate"]
-        for group in a.alg.optimizer.param_groups:
-            group["lr"] = a.alg.learning_rate
+        restore_ppo(a.alg, saved)
         a.env.load_state_dict(saved["env"])
         a.average.load_state_dict(saved["average"])
         a.fitted = bool(saved["fitted"])

@@ -36,7 +36,7 @@ from robostriker.skills import configio
 from robostriker.skills.curves import Panel, plot_learning_curve
 from robostriker.skills.latent.export import load_skills
 from robostriker.skills.latent.model import LatentSkillModel
-from robostriker.skills.ppo_config import PPOConfig, runner_dict
+from robostriker.skills.ppo_config import PPOConfig, restore_ppo, runner_dict
 from robostriker.skills.runlog import (
     begin_run,
     checkpoint_path,
@@ -230,10 +230,7 @@ def _load(path: Path, t: Trainer) -> int:
     payload = torch.load(path, weights_only=False, map_location="cpu")
     if payload.get("format") != CHECKPOINT_FORMAT:
         raise InputError(f"not a warm-up checkpoint (format {payload.get('format')!r})", path=path)
-    t.alg.load(payload["alg"], None, strict=True)
-    t.alg.learning_rate = payload["learning_rate"]
-    for group in t.alg.optimizer.param_groups:
-        group["lr"] = t.alg.learning_rate
+    restore_ppo(t.alg, payload)
     t.env.load_state_dict(payload["env"])
     t.disc.load_state_dict(payload["disc"])
     t.disc_optimizer.load_state_dict(payload["disc_optimizer"])
