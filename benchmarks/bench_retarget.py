@@ -159,7 +159,7 @@ def run_clip(path: Path, name: str) -> ClipRun:
     clip = dataclasses.replace(clip, motion=drop_rest_pose(clip.motion)[0])
     config = load_config(family=clip.skeleton_map.family)
     # As `robostriker retarget` does: the human motion is resampled to the output rate before the IK.
-    human = human_input_from_clip(clip, fps=config.post.fps)
+    human = human_input_from_clip(clip, fps=config.post.fps, resample_method=config.post.resample)
     start = time.process_time()
     result = retarget_human(human, config=config)
     return ClipRun(name, human, result, time.process_time() - start, clip.skeleton_map.family)

@@ -11,10 +11,11 @@ import dataclasses
 import logging
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.interpolate import CubicSpline
 
 from robostriker.mocap import rotations as rot
 from robostriker.mocap.errors import InputError
@@ -43,8 +44,16 @@ def _meta_with(motion: Motion, **changes: Any) -> MotionMeta:
     return dataclasses.replace(motion.meta, **changes)
 
 
-def resample(motion: Motion, fps: float) -> Motion:
-    """The clip at a new frame rate: positions interpolated linearly, rotations by slerp.
+def resample(motion: Motion, fps: float, *, method: Literal["linear", "cubic"] = "linear") -> Motion:
+    """The clip at a new frame rate.
+
+    ``method="linear"`` interpolates positions linearly and rotations by slerp: each new frame depends on
+    its two neighbours only, but velocities jump at every source frame. Differentiated twice at the new
+    rate, those kinks become acceleration spikes (a 30 Hz take at 50 Hz shows three times the joint
+    accelerations it has at its own rate). ``method="cubic"`` passes C2 splines through the samples (cubic
+    splines of the positions, SciPy's rotation spline of the rotations), so velocities and accelerations
+    stay continuous; a frame then depends on all of the clip, but that dependence falls by about a factor
+    of four per source frame, so a trim leaves frames a few source frames from the cut unchanged.
 
     The new frames are at ``t = k / fps`` for ``k = 0 .. floor(duration * fps + 1e-9)``, so the clip
     never runs past its last frame, and a clip whose duration is a whole number of new periods keeps its
@@ -54,9 +63,13 @@ def resample(motion: Motion, fps: float) -> Motion:
     Args:
         motion: The clip.
         fps: New frame rate [Hz].
+        method: ``"linear"`` (linear and slerp) or ``"cubic"`` (C2 splines); a clip of fewer than four
+            frames is always resampled linearly.
     """
     if not (math.isfinite(fps) and fps > 0.0):
         raise ValueError(f"fps: expected a positive finite frame rate, got {fps}")
+    if method not in ("linear", "cubic"):
+        raise ValueError(f"method: expected 'linear' or 'cubic', got {method!r}")
     T = motion.num_frames
     if T == 0:
         return motion.replace(fps=float(fps))
@@ -71,11 +84,19 @@ def resample(motion: Motion, fps: float) -> Motion:
     w = u - i0
 
     pos0, pos1 = motion.local_pos[i0], motion.local_pos[i1]
-    local_pos = pos0 + w[:, None, None] * (pos1 - pos0)
     q0, q1 = motion.local_quat[i0], motion.local_quat[i1]
-    weights = np.broadcast_to(w[:, None], q0.shape[:2])
-    local_quat = rot.slerp(q0, q1, weights)
-    # Exact copies where a new frame falls on a source frame (slerp would renormalise them).
+    if method == "cubic" and T >= 4:
+        knots = np.arange(T, dtype=np.float64)
+        local_pos = CubicSpline(knots, motion.local_pos, axis=0)(u)
+        # Offsets the source holds constant (joints without position channels) stay exactly so.
+        constant = np.all(motion.local_pos == motion.local_pos[:1], axis=0)
+        local_pos[:, constant] = motion.local_pos[0][constant]
+        local_quat = rot.spline(knots, motion.local_quat, u)
+    else:
+        local_pos = pos0 + w[:, None, None] * (pos1 - pos0)
+        weights = np.broadcast_to(w[:, None], q0.shape[:2])
+        local_quat = rot.slerp(q0, q1, weights)
+    # Exact copies where a new frame falls on a source frame (interpolation leaves rounding there).
     exact = w == 0.0
     local_pos[exact] = pos0[exact]
     local_quat[exact] = q0[exact]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, RotationSpline
 
 FloatArray = NDArray[np.float64]
 
@@ -141,6 +141,25 @@ def slerp(q0: FloatArray, q1: FloatArray, t: FloatArray) -> FloatArray:
     w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
     w1 = np.where(small, t, np.sin(t * theta) / safe)
     return normalize(w0 * q0 + w1 * q1)
+
+
+def spline(times: FloatArray, q: FloatArray, new_times: FloatArray) -> FloatArray:
+    """Cubic rotation spline through (T, n, 4) quaternions at ``times``, sampled at ``new_times``.
+
+    SciPy's ``RotationSpline`` per column: the angular velocity and acceleration are continuous, where
+    slerp between samples leaves a kink (a jump in angular velocity) at every sample. Passes through the
+    samples themselves up to rounding.
+
+    Args:
+        times: (T,) increasing sample times [s], T >= 2.
+        q: (T, n, 4) unit quaternions.
+        new_times: (M,) times within [times[0], times[-1]] [s].
+    """
+    out = np.empty((len(new_times), q.shape[1], 4))
+    for j in range(q.shape[1]):
+        rotations = Rotation.from_quat(q[:, j], scalar_first=True)
+        out[:, j] = RotationSpline(times, rotations)(new_times).as_quat(scalar_first=True)
+    return out
 
 
 def angle(q: FloatArray) -> FloatArray:

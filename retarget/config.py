@@ -157,10 +157,13 @@ class SolverConfig:
 
 @dataclass(frozen=True)
 class PostConfig:
-    """Post-processing of the solved trajectory.
+    """Frame rates, and the post-processing of the solved trajectory.
 
     Attributes:
-        fps: Output frame rate [Hz].
+        fps: Output frame rate [Hz]; the human clip is resampled to it before the solve.
+        resample: How the human clip is resampled to ``fps``: ``"cubic"`` splines (continuous velocities
+            and accelerations) or ``"linear"`` with slerp, whose kink at every source frame the IK
+            follows (see :func:`robostriker.mocap.ops.resample`).
         smoothing_sigma: Standard deviation of the Gaussian smoothing of joint trajectories [s]; off by
             default, since the IK's velocity band already makes trajectories smooth. A non-negative kernel
             keeps joint ranges and velocity limits (see post.py), but averaging two collision-free frames
@@ -168,6 +171,7 @@ class PostConfig:
     """
 
     fps: float = 50.0
+    resample: Literal["cubic", "linear"] = "cubic"
     smoothing_sigma: float = 0.0
 
 

@@ -59,8 +59,9 @@ def test_human_floor_is_local() -> None:
     changed = low.copy()
     changed[:100] -= 0.5  # a different start of the clip (as if trimmed differently)
     floor2 = human_floor(changed, fps=FPS, window=2.0)
-    # Frames more than a window and a half after the change see exactly the same floor.
-    np.testing.assert_allclose(floor[100 + 201 :], floor2[100 + 201 :], atol=1e-12)
+    # Frames more than a window and a half after the change see exactly the same floor, to the last bit:
+    # the IK near a singular pose can tell a last-bit difference, and a trimmed clip must not.
+    np.testing.assert_array_equal(floor[100 + 201 :], floor2[100 + 201 :])
     assert not np.allclose(floor[:100], floor2[:100])
 
 

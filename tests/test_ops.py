@@ -126,6 +126,42 @@ def test_resample_slerps_a_known_rotation_and_lerps_positions() -> None:
     )
 
 
+def test_cubic_resampling_leaves_no_kink_at_the_source_frames() -> None:
+    """The neck turning as 0.4 sin(6 t) rad, sampled at 30 Hz and resampled to 50 Hz: slerp's velocity
+    jumps at every source frame show up as acceleration spikes two thirds above the motion's own peak
+    (0.4 * 6^2 = 14.4 rad/s^2); the spline's accelerations stay within 15% of it."""
+    motion = make_motion(frames=91, fps=30.0)
+    t = np.arange(91) / 30.0
+    quat = motion.local_quat.copy()
+    quat[:, 3] = rot.from_euler("z", (0.4 * np.sin(6.0 * t))[:, None])
+    motion = motion.replace(local_quat=quat)
+    peak = {}
+    for method in ("linear", "cubic"):
+        q = resample(motion, 50.0, method=method).local_quat[:, 3]  # type: ignore[arg-type]
+        angle = np.unwrap(2.0 * np.arctan2(q[:, 3], q[:, 0]))
+        peak[method] = float(np.abs(np.diff(angle, 2)).max() * 50.0**2)
+    assert peak["cubic"] == pytest.approx(14.4, rel=0.15)
+    assert peak["linear"] > 1.5 * 14.4
+
+
+def test_cubic_resampling_keeps_source_frames_and_constant_offsets() -> None:
+    motion = make_motion(frames=61, fps=60.0)
+    out = resample(motion, 50.0, method="cubic")
+    assert out.num_frames == 51
+    np.testing.assert_array_equal(out.local_quat[::5], motion.local_quat[::6])
+    np.testing.assert_array_equal(out.local_pos[::5], motion.local_pos[::6])
+    # Bones without position channels keep their offsets bit for bit; the root moves smoothly.
+    np.testing.assert_array_equal(
+        out.local_pos[:, 1:], np.broadcast_to(motion.local_pos[0, 1:], out.local_pos[:, 1:].shape)
+    )
+    np.testing.assert_allclose(np.linalg.norm(out.local_quat, axis=-1), 1.0, atol=1e-12)
+    # Between the samples the spline stays near slerp for smooth motion (both interpolate it).
+    near = resample(motion, 50.0, method="linear")
+    assert np.min(same_rotation(out.local_quat, near.local_quat)) > 1 - 1e-4
+    with pytest.raises(ValueError, match="method: expected 'linear' or 'cubic', got 'spline'"):
+        resample(motion, 50.0, method="spline")  # type: ignore[arg-type]
+
+
 def test_resample_takes_foot_contacts_from_the_nearest_frame() -> None:
     motion = make_motion(frames=31, fps=30.0)
     out = resample(motion, 45.0)

@@ -153,7 +153,11 @@ def test_real_walk_does_not_chatter(model: mujoco.MjModel, shared_mocap: Path) -
         pytest.skip(f"{path.name} is not in ../shared/mocap")
     clip = load_motion(path)
     config = load_config(family=clip.skeleton_map.family)
-    result = retarget_human(human_input_from_clip(clip, fps=config.post.fps), config=config, model=model)
+    result = retarget_human(
+        human_input_from_clip(clip, fps=config.post.fps, resample_method=config.post.resample),
+        config=config,
+        model=model,
+    )
     s = joint_smoothness(result.clip.joint_pos, fps=result.clip.fps)
     assert s.chatter_fraction < 0.002, s
     assert s.chatter_run_s <= 0.04, s
@@ -161,7 +165,10 @@ def test_real_walk_does_not_chatter(model: mujoco.MjModel, shared_mocap: Path) -
 
 def test_real_kick_stays_trim_invariant(model: mujoco.MjModel, shared_mocap: Path) -> None:
     """Bandai's kick with its first 3 s cut: 3.5 s after the cut every body agrees with the full clip's
-    within 1 mm. A smoothness pull towards each frame's own history broke this by 211 mm."""
+    within 1 mm. A smoothness pull towards each frame's own history broke this by 211 mm; a foot frame
+    that spun about the kicking foot's pointed toes flipped the hip onto its other solution for 5 s
+    (347 mm); a floor estimate whose running sum carried rounding from the clip's start let a one-frame
+    tie of the QP come out 4 mm apart."""
     from robostriker.mocap.load import load_motion
     from robostriker.retarget.ik.human import human_input_from_clip
 
@@ -170,7 +177,7 @@ def test_real_kick_stays_trim_invariant(model: mujoco.MjModel, shared_mocap: Pat
         pytest.skip(f"{path.name} is not in ../shared/mocap")
     clip = load_motion(path)
     config = load_config(family=clip.skeleton_map.family)
-    human = human_input_from_clip(clip, fps=config.post.fps)
+    human = human_input_from_clip(clip, fps=config.post.fps, resample_method=config.post.resample)
     cut, settle = round(3.0 * human.fps), round(3.5 * human.fps)
     short = replace(human, pos_w={k: v[cut:] for k, v in human.pos_w.items()})
     full_q = retarget_human(human, config=config, model=model).qpos_source_rate[cut + settle :]

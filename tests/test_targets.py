@@ -180,6 +180,77 @@ def test_targets_of_a_frame_depend_on_that_frame_only(rest: RestGeometry, config
         np.testing.assert_array_equal(full.pos_w[name][7:], cut.pos_w[name])
 
 
+def _kicking_foot(rest: RestGeometry, config: RetargetConfig, T: int, *, end: float) -> dict[str, np.ndarray]:
+    """The robot's rest pose as a human whose right knee is bent by 60 degrees (the thigh raised in
+    front) and whose right toes point from flat (frame 0) to ``end`` from the shin's normal plane (last
+    frame; pi / 2 is along the shin), 2 cm to the side of the shin's line: a kick's chamber."""
+    pos = robot_human(rest, config, T)
+    hip, knee0, ankle0 = (pos[f"right_{j}"][0].copy() for j in ("thigh", "shin", "foot"))
+    thigh, shin = np.linalg.norm(knee0 - hip), np.linalg.norm(ankle0 - knee0)
+    knee = hip + thigh * np.array([np.sin(0.6), 0.0, -np.cos(0.6)])
+    ankle = knee + shin * np.array([-np.sin(0.45), 0.0, -np.cos(0.45)])
+    shin_down = (ankle - knee) / shin
+    forward = np.cross(shin_down, np.array([0.0, 1.0, 0.0]))  # normal to the shin, the toes' way
+    # Angle of the foot line from the shin's normal towards the shin's line (pi / 2: along the shin).
+    sweep = np.linspace(0.0, end, T)
+    foot = np.cos(sweep)[:, None] * forward + np.sin(sweep)[:, None] * shin_down
+    foot = foot + np.array([0.0, 0.02 / 0.12, 0.0])
+    pos["right_shin"] = np.tile(knee, (T, 1))
+    pos["right_foot"] = np.tile(ankle, (T, 1))
+    pos["right_toe"] = ankle + 0.12 * foot / np.linalg.norm(foot, axis=1, keepdims=True)
+    return pos
+
+
+def test_a_pointed_foot_keeps_its_lateral_axis(rest: RestGeometry, config: RetargetConfig) -> None:
+    """As the toes pass the shin's line, the plane of foot and shin turns half a turn about the foot line
+    within a few frames; the sole target may not follow it (the IK would turn the leg at the hip to)."""
+    T = 60
+    pos = _kicking_foot(rest, config, T, end=np.pi / 2 + 0.2)
+    targets = build_targets(
+        pos,
+        lengths=robot_lengths(rest, config),
+        floor_z=np.zeros(T),
+        foot_pitch=flat_pitch(robot_human(rest, config)),
+        rest=rest,
+        config=config,
+    )
+    lateral = targets.rot_w["right_sole"][:, :, 1]
+    # The sweep turns the foot by 0.03 rad a frame; its lateral axis may turn little more than that.
+    step = np.arccos(np.clip(np.sum(lateral[1:] * lateral[:-1], axis=1), -1.0, 1.0))
+    assert step.max() < 0.1, step.max()
+    # And it stays the knee's hinge axis, the robot's lateral (left) direction, to within 30 degrees.
+    assert np.all(lateral[:, 1] > np.cos(np.radians(30))), lateral[:, 1].min()
+
+
+def test_sole_targets_keep_within_the_ankle_range(rest: RestGeometry, config: RetargetConfig) -> None:
+    T = 30
+    pos = _kicking_foot(rest, config, T, end=1.3)
+    kwargs: dict[str, Any] = {
+        "lengths": robot_lengths(rest, config),
+        "floor_z": np.zeros(T),
+        "foot_pitch": flat_pitch(robot_human(rest, config)),
+        "rest": rest,
+        "config": config,
+    }
+    free = build_targets(pos, **kwargs)
+    kept = build_targets(pos, ankle_pitch_range={"left": (-0.8, 0.5), "right": (-0.8, 0.5)}, **kwargs)
+    # The sole's pitch about the hinge, relative to the shin, less its flat value: the ankle's angle.
+    shin_up = pos["right_shin"] - pos["right_foot"]
+    shin_up /= np.linalg.norm(shin_up, axis=1, keepdims=True)
+
+    def ankle(t: Any) -> np.ndarray:
+        x = t.rot_w["right_sole"][:, :, 0]
+        return np.arcsin(np.clip(-np.sum(x * shin_up, axis=1), -1.0, 1.0))
+
+    assert ankle(free).max() > 1.0  # the human foot is pointed far past the G1's 0.52 rad
+    # Exact within the range; beyond it within 0.02 rad, as the lateral axis that the pitch turns about
+    # leans from the hinge a little where the toes are 2 cm to the side of the shin.
+    inside = ankle(free) < 0.5
+    np.testing.assert_allclose(ankle(kept)[inside], ankle(free)[inside], atol=1e-9)
+    np.testing.assert_allclose(ankle(kept)[~inside], 0.5, atol=0.02)
+    np.testing.assert_array_equal(free.rot_w["left_sole"], kept.rot_w["left_sole"])
+
+
 def test_segment_frames_follow_the_points() -> None:
     R = Rotation.random(10, random_state=3).as_matrix()
     # A frame built from rotated points is the rotated frame (the construction is equivariant).

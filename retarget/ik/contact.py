@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import minimum_filter1d, uniform_filter1d
+from scipy.ndimage import minimum_filter1d
 from scipy.spatial.transform import Rotation
 
 from robostriker.retarget.config import StanceConfig
@@ -64,7 +64,11 @@ def human_floor(low_points_z: FloatArray, *, fps: float, window: float) -> Float
     lowest = np.min(low_points_z, axis=1)
     size = max(1, round(window * fps)) | 1
     floor = minimum_filter1d(lowest, size=size, mode="nearest")
-    return uniform_filter1d(floor, size=size, mode="nearest")
+    # Each window is summed on its own: a running sum (scipy's uniform_filter1d) carries rounding from
+    # the clip's start, so a trimmed clip's floor differs in the last bit everywhere, and the IK, which
+    # is sensitive to that near singular poses, then no longer settles bit for bit onto the original.
+    padded = np.pad(floor, size // 2, mode="edge")
+    return np.lib.stride_tricks.sliding_window_view(padded, size).mean(axis=1)
 
 
 def detect_stance(

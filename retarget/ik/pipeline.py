@@ -192,6 +192,17 @@ def solve_smoothed(
     )
 
 
+ANKLE_MARGIN = 0.05
+"""Room left between a sole target's implied ankle pitch and the joint's limit [rad]."""
+
+
+def _ankle_pitch_range(model: mujoco.MjModel, side: str) -> tuple[float, float]:
+    """The ankle pitch range the sole targets keep within [rad]: the joint's, less a margin that leaves
+    the IK room to meet the sole's position too."""
+    low, high = model.jnt_range[model.joint(f"{side}_ankle_pitch_joint").id]
+    return float(low) + ANKLE_MARGIN, float(high) - ANKLE_MARGIN
+
+
 def retarget_human(
     human: HumanInput, *, config: RetargetConfig, model: mujoco.MjModel | None = None
 ) -> RetargetResult:
@@ -207,6 +218,7 @@ def retarget_human(
         foot_pitch=human.foot_pitch,
         rest=rest,
         config=config,
+        ankle_pitch_range={s: _ankle_pitch_range(model, s) for s in SIDES},
     )
     stance = stance_flags(human, targets, floor_z, config)
     cost_scale: dict[str, FloatArray] = {}
@@ -326,6 +338,9 @@ def retarget_human(
             "frames_per_s": human.num_frames / max(t_end - t_start, 1e-9),
             "stance_fraction_left": float(stance[:, 0].mean()),
             "stance_fraction_right": float(stance[:, 1].mean()),
+            "foot_pitch_left_rad": human.foot_pitch["left"],
+            "foot_pitch_right_rad": human.foot_pitch["right"],
+            "foot_pitch_from": ",".join(sorted(set((human.foot_pitch_source or {}).values()))) or "rest",
         }
     )
     return RetargetResult(clip=clip, metrics=m, qpos_source_rate=qpos, targets=targets)

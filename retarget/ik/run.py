@@ -281,7 +281,8 @@ def _retarget_file(
         balance=dataclasses.replace(config.balance, enabled=config.balance.enabled or options.balance),
     )
     model = g1_model.load_model(scene=True)
-    result = retarget_human(human_input_from_clip(clip_in, fps=options.fps), config=config, model=model)
+    human = human_input_from_clip(clip_in, fps=options.fps, resample_method=config.post.resample)
+    result = retarget_human(human, config=config, model=model)
     meta = clip_in.motion.meta
     provenance: dict[str, Any] = {
         "source": {

@@ -90,13 +90,59 @@ def _torso_frame(
     return frames.frame_from_yz(left_shoulder - right_shoulder, high - low)
 
 
-def _foot_frame(ankle: FloatArray, toe: FloatArray, knee: FloatArray) -> FloatArray:
-    return frames.frame_from_xz(toe - ankle, knee - ankle)
+FOOT_FRAME_BLEND = 0.5
+"""Angle between the foot line and the shin below which the knee's hinge axis steadies the foot's
+lateral axis [rad]."""
+
+
+def _foot_frame(ankle: FloatArray, toe: FloatArray, knee: FloatArray, hip: FloatArray) -> FloatArray:
+    """(T, 3, 3) human foot frames: x from the ankle to the toe, y lateral (left), z towards the shin.
+
+    The lateral axis is the normal of the plane of the foot line and the shin. With the toes pointed
+    along the shin (a kick) that plane is undefined: its normal spins about the foot line as the toe
+    passes the shin's line, half a turn within a few frames, and the IK follows it by turning the whole
+    leg at the hip (onto the hip's other solution, where it stays). Below :data:`FOOT_FRAME_BLEND` the
+    knee's hinge axis, the normal of the thigh and the shin, is blended in, and below half that angle
+    it is the lateral axis: it is well defined whenever the knee is bent, which a pointed kick's is.
+    Frames with the foot further from the shin's line (any flat foot) are left as they were.
+    """
+    x = _unit(toe - ankle)
+    y_foot = np.asarray(np.cross(_unit(knee - ankle), x), dtype=np.float64)
+    hinge = _unit(np.asarray(np.cross(ankle - knee, hip - knee), dtype=np.float64))
+    # All hinge below half the blend angle's sine, all foot plane above it, linear in between.
+    s0 = np.sin(FOOT_FRAME_BLEND)
+    w = np.clip(2.0 - 2.0 * np.linalg.norm(y_foot, axis=-1, keepdims=True) / s0, 0.0, 1.0)
+    y = (1.0 - w) * _unit(y_foot) + w * hinge
+    y = _unit(y - np.sum(y * x, axis=-1, keepdims=True) * x)
+    return np.stack((x, y, np.cross(x, y)), axis=-1)
 
 
 def _rot_y(angle: float) -> FloatArray:
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rot_y_each(angle: FloatArray) -> FloatArray:
+    """(T, 3, 3) rotations about y by each of (T,) angles [rad]."""
+    c, s = np.cos(angle), np.sin(angle)
+    out = np.zeros((len(angle), 3, 3))
+    out[:, 0, 0], out[:, 0, 2], out[:, 1, 1], out[:, 2, 0], out[:, 2, 2] = c, s, 1.0, -s, c
+    return out
+
+
+def _ankle_excess(
+    H: Mapping[str, FloatArray], side: str, flat_pitch: float, limits: tuple[float, float]
+) -> FloatArray:
+    """(T,) how far the human foot pitches against its shin beyond the robot ankle's range [rad].
+
+    The ankle angle is the foot line's pitch below the plane normal to the shin, less its pitch with the
+    foot flat under an upright shin (``flat_pitch``): positive with the toes pointed, as the G1's ankle
+    pitch. Zero within ``limits``.
+    """
+    shin_down = _unit(H[f"{side}_foot"] - H[f"{side}_shin"])
+    foot = _unit(H[f"{side}_toe"] - H[f"{side}_foot"])
+    angle = np.arcsin(np.clip(np.einsum("ti,ti->t", foot, shin_down), -1.0, 1.0)) - flat_pitch
+    return angle - np.clip(angle, *limits)
 
 
 def rest_foot_pitch(hip: FloatArray, ankle: FloatArray, toe: FloatArray) -> float:
@@ -158,6 +204,7 @@ def build_targets(
     foot_pitch: Mapping[str, float],
     rest: RestGeometry,
     config: RetargetConfig,
+    ankle_pitch_range: Mapping[str, tuple[float, float]] | None = None,
 ) -> TargetSet:
     """Rebuild the human pose with robot proportions and return the IK targets.
 
@@ -170,6 +217,10 @@ def build_targets(
             flat human foot maps to a flat robot sole.
         rest: The robot's rest geometry at the points of ``config.points``.
         config: The resolved retargeting config.
+        ankle_pitch_range: Side -> the robot ankle's pitch range (low, high) [rad], positive toes down.
+            A human foot pitched against its shin beyond it (a kick's pointed toes) gets a sole target
+            pitched only as far as the ankle goes: the IK could otherwise meet the sole's orientation
+            only by turning the whole leg at the hip, which flips the hip onto its other solution.
     """
     missing = [n for n in REQUIRED_HUMAN if n not in human]
     if missing:
@@ -219,7 +270,11 @@ def build_targets(
         hip = pelvis_pos + np.einsum("tij,j->ti", R_pelvis, rp[f"{s}_thigh"] - rp["pelvis"])
         knee = chain(hip, f"{s}_thigh", f"{s}_shin", rest.length(p[f"{s}_thigh"], p[f"{s}_shin"]))
         ankle = chain(knee, f"{s}_shin", f"{s}_foot", rest.length(p[f"{s}_shin"], p[f"{s}_foot"]))
-        R_foot_h = _foot_frame(H[f"{s}_foot"], H[f"{s}_toe"], H[f"{s}_shin"]) @ _rot_y(-foot_pitch[s])
+        R_foot_h = _foot_frame(H[f"{s}_foot"], H[f"{s}_toe"], H[f"{s}_shin"], H[f"{s}_thigh"]) @ _rot_y(
+            -foot_pitch[s]
+        )
+        if ankle_pitch_range is not None:
+            R_foot_h = R_foot_h @ _rot_y_each(-_ankle_excess(H, s, foot_pitch[s], ankle_pitch_range[s]))
         # The robot's foot at rest: forward along its own x axis, up along the shin.
         R_foot_r0 = frames.frame_from_xz(rr[f"{s}_foot"][:, 0], rp[f"{s}_shin"] - rp[f"{s}_foot"])
         R_foot = R_foot_h @ (R_foot_r0.T @ rr[f"{s}_sole"])
