@@ -54,4 +54,18 @@ def _convert(tp: Any, value: Any, *, where: str) -> Any:
         if len(items) == 2 and items[1] is Ellipsis:
             return tuple(_convert(items[0], v, where=where) for v in value)
         return tuple(_convert(a, v, where=where) for a, v in zip(items, value, strict=True))
+    # Scalars are checked, so that a hand-edited config fails here, naming the key, not deep in a run.
+    if tp is bool and not isinstance(value, bool):
+        raise ValueError(f"{where}: expected true or false, got {value!r}")
+    if tp is int and (isinstance(value, bool) or not isinstance(value, int)):
+        raise ValueError(f"{where}: expected an integer, got {value!r}")
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if tp is str and not isinstance(value, str):
+        raise ValueError(f"{where}: expected a string, got {value!r}")
+    if origin is typing.Literal and value not in typing.get_args(tp):
+        valid = ", ".join(map(repr, typing.get_args(tp)))
+        raise ValueError(f"{where}: expected one of {valid}, got {value!r}")
     return value

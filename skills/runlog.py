@@ -58,9 +58,13 @@ def read_run_config(run_dir: str | os.PathLike[str], cls: type[C], *, kind: str,
         raise InputError(f"not a {label} run folder (no config.json)", path=Path(run_dir))
     try:
         data = json.loads(path.read_text())
-        if data.get("kind") != kind:
-            raise InputError(f"not a {label} run (its kind is {data.get('kind', 'tracker')!r})", path=path)
-        return configio.from_dict(cls, data[kind])
+    except ValueError as exc:
+        raise InputError(f"unreadable run config: {exc}", path=path) from None
+    if not isinstance(data, dict) or data.get("kind") != kind:
+        found = data.get("kind", "tracker") if isinstance(data, dict) else type(data).__name__
+        raise InputError(f"not a {label} run (its kind is {found!r})", path=path)
+    try:
+        return configio.from_dict(cls, data[kind], where=kind)
     except (KeyError, ValueError, TypeError) as exc:
         raise InputError(f"unreadable run config: {exc}", path=path) from None
 

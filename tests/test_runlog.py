@@ -1,15 +1,52 @@
-"""The shared iteration loop: a run asked to stop saves the iteration it finished and returns."""
+"""The shared run folder: a run asked to stop saves the iteration it finished and returns; a saved
+config is read back, or refused with one error that says why."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
-from robostriker.skills.runlog import run_iterations, start_metrics, stop_requests
+from robostriker.mocap.errors import InputError
+from robostriker.skills.runlog import read_run_config, run_iterations, start_metrics, stop_requests
+
+
+@dataclass(frozen=True)
+class _Config:
+    iterations: int = 10
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (None, "not a warm-up run folder (no config.json)"),
+        ('{"kind": "tracker"', "unreadable run config: "),
+        ('{"kind": "tracker", "tracker": {}}', "not a warm-up run (its kind is 'tracker')"),
+        ("[1, 2]", "not a warm-up run (its kind is 'list')"),
+        ('{"kind": "warmup", "warmup": {"iterations": 7, "bogus": 1}}', "unreadable run config: "),
+        ('{"kind": "warmup", "warmup": {"iterations": "ten"}}', "warmup.iterations: expected an integer"),
+    ],
+)
+def test_a_saved_config_that_cannot_be_used_is_one_error(
+    tmp_path: Path, text: str | None, message: str
+) -> None:
+    if text is not None:
+        (tmp_path / "config.json").write_text(text)
+    with pytest.raises(InputError) as err:
+        read_run_config(tmp_path, _Config, kind="warmup", label="warm-up")
+    assert message in str(err.value)
+    # One message, not one error's text wrapped in another's.
+    assert str(err.value).count("run") <= 2, str(err.value)
+
+
+def test_a_saved_config_is_read_back(tmp_path: Path) -> None:
+    (tmp_path / "config.json").write_text(json.dumps({"kind": "warmup", "warmup": {"iterations": 7}}))
+    assert read_run_config(tmp_path, _Config, kind="warmup", label="warm-up") == _Config(iterations=7)
 
 
 @pytest.fixture(autouse=True)

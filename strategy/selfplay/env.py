@@ -21,14 +21,13 @@ from typing import Any
 
 import numpy as np
 import torch
-from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from robostriker.skills.latent.model import LatentSkillModel
-from robostriker.strategy.arena.arena import GOAL_DIM, Arena, ArenaConfig
+from robostriker.strategy.arena.arena import GOAL_DIM, ArenaConfig
 from robostriker.strategy.selfplay.competitive import CompetitiveRewardConfig, competitive_reward
-from robostriker.strategy.warmup.amp import AmpDiscriminator, amp_observation
-from robostriker.strategy.warmup.env import blended_reward, decode_actions
+from robostriker.strategy.warmup.amp import AmpDiscriminator
+from robostriker.strategy.warmup.env import LearnerEnv, blended_reward
 from robostriker.strategy.warmup.rewards import StrikeState, TaskRewardConfig, task_reward
 
 #: An opponent policy: (M, 12 + 93) observations -> (M, 29) joint actions.
@@ -53,7 +52,7 @@ class SelfPlayEnvConfig:
     joint_space: bool = False
 
 
-class SelfPlayEnv(VecEnv):
+class SelfPlayEnv(LearnerEnv):
     """N arenas: the red robot learning, the blue one acting for the opponent (see the module docstring).
 
     Args:
@@ -68,33 +67,22 @@ class SelfPlayEnv(VecEnv):
         discriminator: AmpDiscriminator,
         cfg: SelfPlayEnvConfig = SelfPlayEnvConfig(),
     ) -> None:
-        if skills is None and not cfg.joint_space:
-            raise ValueError("skills: expected a Stage II model for latent actions, got None")
-        self.skills = skills
-        self.discriminator = discriminator
         self.env_cfg = cfg
         self.cfg = asdict(cfg)
-        self.arena = Arena(cfg.arena, skills=skills, auto_reset=False)
-        self.num_envs = cfg.arena.num_arenas
-        self.num_actions = 29 if cfg.joint_space or skills is None else skills.cfg.latent_dim
-        self.max_episode_length = self.arena.max_steps
-        self.device = "cpu"
-        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
-        self.task_share = 1.0
         self.rng = np.random.default_rng(cfg.arena.seed + 7)
         self._opponents: list[OpponentPolicy] = [lambda obs: np.zeros((len(obs), 29))]
         self._weights = np.ones(1)
-        self.opponent_index = np.zeros(self.num_envs, dtype=np.int64)
-        self._amp_prev = self._amp_now()
-        self.last_transitions = np.zeros((self.num_envs, 2 * self._amp_prev.shape[1]), dtype=np.float32)
+        self.opponent_index = np.zeros(cfg.arena.num_arenas, dtype=np.int64)
+        super().__init__(
+            skills,
+            discriminator,
+            arena=cfg.arena,
+            joint_space=cfg.joint_space,
+            hold_blue=False,
+            task_share=1.0,
+        )
         self.last_codes = np.zeros((self.num_envs, self.num_actions), dtype=np.float32)
         self.last_obs = np.zeros((self.num_envs, GOAL_DIM + 93), dtype=np.float32)
-        self.last_terms: dict[str, np.ndarray] = {}
-        self.last_ended = self.arena.ended
-        self._obs = self._observe()
-
-    def set_task_share(self, share: float) -> None:
-        self.task_share = float(min(max(share, 0.0), 1.0))
 
     def set_opponents(self, policies: Sequence[OpponentPolicy], weights: Sequence[float]) -> None:
         """The opponent mixture for the bouts that start from now on. A bout under way keeps its draw (the
@@ -108,27 +96,10 @@ class SelfPlayEnv(VecEnv):
         if stale.any():
             self.opponent_index[stale] = self.rng.choice(len(w), size=int(stale.sum()), p=self._weights)
 
-    def _amp_now(self) -> np.ndarray:
-        s = self.arena.sim.state
-        return amp_observation(s.qpos[:, 0, 7:], s.qvel[:, 0, 6:], s.qvel[:, 0, 3:6])
-
-    def _both_obs(self) -> np.ndarray:
-        return np.concatenate((self.arena.goal(), self.arena.proprio()), axis=-1)
-
-    def _observe(self) -> TensorDict:
-        t = torch.from_numpy(self._both_obs()[:, 0])
-        return TensorDict({"actor": t, "critic": t.clone()}, batch_size=[self.num_envs])
-
-    def get_observations(self) -> TensorDict:
-        return self._obs
-
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
         n = self.num_envs
         both = self._both_obs()
-        joint = np.zeros((n, 2, 29))
-        joint[:, 0], codes = decode_actions(
-            self.skills, self._obs["actor"][:, GOAL_DIM:], actions, joint_space=self.env_cfg.joint_space
-        )
+        joint, codes = self._learner_joints(actions)
         for j in np.unique(self.opponent_index):
             sel = self.opponent_index == j
             joint[sel, 1] = self._opponents[int(j)](both[sel, 1])
@@ -153,8 +124,7 @@ class SelfPlayEnv(VecEnv):
             my_floor=down[:, 0],
             their_floor=down[:, 1],
         )
-        self.last_transitions = np.concatenate((self._amp_prev, self._amp_now()), axis=-1)
-        r_style = self.discriminator.reward(torch.from_numpy(self.last_transitions)).double().numpy()
+        r_style = self._style_reward()
         cfg = self.env_cfg
         reward = (
             blended_reward(
@@ -166,42 +136,25 @@ class SelfPlayEnv(VecEnv):
             )
             + r_comp
         )
-        decided = ended.down.any(axis=1) | ended.out.any(axis=1)
-        failed = np.zeros(n, dtype=bool)
-        timed_out = np.zeros(n, dtype=bool)
-        failed[ended.arena[decided]] = True
-        timed_out[ended.arena[~decided]] = True
-        self.arena.reset(ended.arena)
-        if ended.arena.size:
-            self.opponent_index[ended.arena] = self.rng.choice(
-                len(self._weights), size=ended.arena.size, p=self._weights
+        # A fall or a ring-out of either robot decides the bout (a termination); the time limit does not.
+        decided = np.asarray(ended.down.any(axis=1) | ended.out.any(axis=1))
+        return self._finish_step(ended, reward, decided, {**terms, **comp, "style": r_style, "task": r_task})
+
+    def _on_reset(self, arenas: np.ndarray) -> None:
+        # Each restarted bout draws its opponent from the current mixture, and keeps it to its end.
+        if arenas.size:
+            self.opponent_index[arenas] = self.rng.choice(
+                len(self._weights), size=arenas.size, p=self._weights
             )
-        self._amp_prev = self._amp_now()
-        self.last_terms = {**terms, **comp, "style": r_style, "task": r_task}
-        self._obs = self._observe()
-        self.episode_length_buf[:] = torch.from_numpy(self.arena.steps)
-        extras = {"time_outs": torch.from_numpy(timed_out), "log": {}}
-        rewards = torch.from_numpy((reward * cfg.arena.control_dt).astype(np.float32))
-        return self._obs, rewards, torch.from_numpy((failed | timed_out).astype(np.int64)), extras
 
     def state_dict(self) -> dict[str, Any]:
         return {
-            "arena": self.arena.state_dict(),
+            **super().state_dict(),
             "rng": self.rng.bit_generator.state,
             "opponent_index": self.opponent_index.copy(),
-            "amp_prev": self._amp_prev.copy(),
-            "task_share": self.task_share,
-            "obs": {k: v.clone() for k, v in self._obs.items()},
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.arena.load_state_dict(state["arena"])
+        super().load_state_dict(state)
         self.rng.bit_generator.state = state["rng"]
         self.opponent_index[:] = state["opponent_index"]
-        self._amp_prev = state["amp_prev"].copy()
-        self.task_share = float(state["task_share"])
-        self._obs = TensorDict(dict(state["obs"]), batch_size=[self.num_envs])
-        self.episode_length_buf[:] = torch.from_numpy(self.arena.steps)
-
-    def close(self) -> None:
-        self.arena.close()

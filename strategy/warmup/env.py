@@ -7,11 +7,12 @@ the 29-DoF baseline: the action is the joint action itself.) The opponent is wel
 centre of the ring (:func:`~robostriker.strategy.arena.scene.arena_spec`) and registers every contact.
 
 Observations: the goal observation ``s_goal`` (12) then the proprioception (93), for the actor and the
-critic alike. Reward per step: ``lambda (w_task r_task + w_style r_style) + (1 - lambda) r_style``, times the
-control period as in the tracker, with ``r_task`` the task reward of :mod:`~.rewards`
-and ``r_style`` the discriminator's (:mod:`~.amp`). ``lambda``, set by the trainer
-(:meth:`WarmupEnv.set_task_share`), phases the task in after a style-only start. An episode ends when the
-red robot goes down or leaves the ring (a failure), or at the time limit.
+critic alike. Reward per step: ``lambda (w_task r_task + w_style r_style) + (1 - lambda) r_style``, times
+the control period as in the tracker, with ``r_task`` the task reward of :mod:`~.rewards` and ``r_style``
+the discriminator's (:mod:`~.amp`). ``lambda``, set by the trainer (:meth:`LearnerEnv.set_task_share`),
+phases the task in after a style-only start. :class:`LearnerEnv` is what this environment and the
+self-play one share: the learner's actions, observations, style reward, episode ends and state. An
+episode ends when the red robot goes down or leaves the ring (a failure), or at the time limit.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from robostriker.skills.latent.model import LatentSkillModel, normalise
-from robostriker.strategy.arena.arena import GOAL_DIM, Arena, ArenaConfig
+from robostriker.strategy.arena.arena import GOAL_DIM, Arena, ArenaConfig, EndedBouts
 from robostriker.strategy.warmup.amp import AmpDiscriminator, amp_observation
 from robostriker.strategy.warmup.rewards import StrikeState, TaskRewardConfig, task_reward
 
@@ -69,38 +70,48 @@ def blended_reward(
     return share * (task_weight * r_task + style_weight * r_style) + (1.0 - share) * r_style
 
 
-class WarmupEnv(VecEnv):
-    """N arenas, the red robot learning against the held blue one (see the module docstring).
+class LearnerEnv(VecEnv):
+    """The red robot of N arenas as an rsl-rl ``VecEnv``: what the warm-up and self-play environments share.
+
+    It decodes the learner's actions (:func:`decode_actions`), observes ``s_goal`` and the
+    proprioception, scores the style of each step's transition with the AMP discriminator, and ends,
+    restarts and counts episodes; a subclass adds the opponent and the task reward.
 
     Args:
-        skills: The Stage II model (its decoder and prior; needed unless ``cfg.joint_space``).
+        skills: The learner's Stage II model (its decoder and prior; needed unless ``joint_space``).
         discriminator: The AMP discriminator whose score is the style reward (trained by the trainer).
-        cfg: The environment.
+        arena: The arenas.
+        joint_space: Act on joint actions instead of latent residuals.
+        hold_blue: Weld the blue robot standing (the warm-up's opponent).
+        task_share: The reward schedule's starting ``lambda``.
     """
 
     def __init__(
         self,
         skills: LatentSkillModel | None,
         discriminator: AmpDiscriminator,
-        cfg: WarmupEnvConfig = WarmupEnvConfig(),
+        *,
+        arena: ArenaConfig,
+        joint_space: bool,
+        hold_blue: bool,
+        task_share: float,
     ) -> None:
-        if skills is None and not cfg.joint_space:
+        if skills is None and not joint_space:
             raise ValueError("skills: expected a Stage II model for latent actions, got None")
         self.skills = skills
         self.discriminator = discriminator
-        self.env_cfg = cfg
-        self.cfg = asdict(cfg)
-        self.arena = Arena(cfg.arena, skills=skills, hold_blue=True, auto_reset=False)
-        self.num_envs = cfg.arena.num_arenas
-        self.num_actions = 29 if cfg.joint_space or skills is None else skills.cfg.latent_dim
+        self.joint_space = joint_space
+        self.arena = Arena(arena, skills=skills, hold_blue=hold_blue, auto_reset=False)
+        self.num_envs = arena.num_arenas
+        self.num_actions = 29 if joint_space or skills is None else skills.cfg.latent_dim
         self.max_episode_length = self.arena.max_steps
         self.device = "cpu"
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
-        self.task_share = 0.0
-        n = self.num_envs
+        self.control_dt = arena.control_dt
+        self.task_share = task_share
         self._amp_prev = self._amp_now()
         #: The last step's AMP transitions of the red robot, (N, 122), for the discriminator's fake data.
-        self.last_transitions = np.zeros((n, 2 * self._amp_prev.shape[1]), dtype=np.float32)
+        self.last_transitions = np.zeros((self.num_envs, 2 * self._amp_prev.shape[1]), dtype=np.float32)
         self.last_terms: dict[str, np.ndarray] = {}
         self.last_ended = self.arena.ended
         self._obs = self._observe()
@@ -113,46 +124,55 @@ class WarmupEnv(VecEnv):
         s = self.arena.sim.state
         return amp_observation(s.qpos[:, 0, 7:], s.qvel[:, 0, 6:], s.qvel[:, 0, 3:6])
 
+    def _both_obs(self) -> np.ndarray:
+        """(N, 2, 12 + 93) each robot's goal observation and proprioception."""
+        return np.concatenate((self.arena.goal(), self.arena.proprio()), axis=-1)
+
     def _observe(self) -> TensorDict:
-        obs = np.concatenate((self.arena.goal()[:, 0], self.arena.proprio()[:, 0]), axis=-1)
-        t = torch.from_numpy(obs)
+        t = torch.from_numpy(self._both_obs()[:, 0])
         return TensorDict({"actor": t, "critic": t.clone()}, batch_size=[self.num_envs])
 
     def get_observations(self) -> TensorDict:
         return self._obs
 
-    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
-        n = self.num_envs
-        joint = np.zeros((n, 2, 29))
-        joint[:, 0], _ = decode_actions(
-            self.skills, self._obs["actor"][:, GOAL_DIM:], actions, joint_space=self.env_cfg.joint_space
+    def _learner_joints(self, actions: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2, 29) joint actions with the red robot's decoded from ``actions`` (the blue's zero), and
+        the (N, d) codes it played."""
+        joint = np.zeros((self.num_envs, 2, 29))
+        joint[:, 0], codes = decode_actions(
+            self.skills, self._obs["actor"][:, GOAL_DIM:], actions, joint_space=self.joint_space
         )
-        ended = self.arena.step(joint)
-        self.last_ended = ended
-        # The arena does not restart ended bouts by itself here, so this is the state every step produced,
-        # the last step of an ended episode included.
-        r_task, terms = task_reward(StrikeState.of_robot(self.arena.sim.state, 0), self.env_cfg.task)
+        return joint, codes
+
+    def _style_reward(self) -> np.ndarray:
+        """(N,) the discriminator's style reward of the step just taken (also kept as its transitions)."""
         self.last_transitions = np.concatenate((self._amp_prev, self._amp_now()), axis=-1)
-        r_style = self.discriminator.reward(torch.from_numpy(self.last_transitions)).double().numpy()
-        cfg = self.env_cfg
-        reward = blended_reward(
-            r_task, r_style, share=self.task_share, task_weight=cfg.task_weight, style_weight=cfg.style_weight
-        )
-        red_lost = ended.down[:, 0] | ended.out[:, 0]
+        return self.discriminator.reward(torch.from_numpy(self.last_transitions)).double().numpy()
+
+    def _finish_step(
+        self, ended: EndedBouts, reward: np.ndarray, decided: np.ndarray, terms: dict[str, np.ndarray]
+    ) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
+        """Restart the ended bouts and return rsl-rl's step tuple: a bout of ``ended`` that ``decided``
+        marks is a termination, any other a time-out; the reward is per second, times the control
+        period as in the tracker."""
+        n = self.num_envs
         failed = np.zeros(n, dtype=bool)
         timed_out = np.zeros(n, dtype=bool)
-        failed[ended.arena[red_lost]] = True
-        timed_out[ended.arena[~red_lost]] = True
+        failed[ended.arena[decided]] = True
+        timed_out[ended.arena[~decided]] = True
         self.arena.reset(ended.arena)
+        self._on_reset(ended.arena)
         # A restarted episode's first transition starts from its own first frame.
         self._amp_prev = self._amp_now()
-        self.last_terms = {**terms, "style": r_style, "task": r_task}
+        self.last_terms = terms
         self._obs = self._observe()
         self.episode_length_buf[:] = torch.from_numpy(self.arena.steps)
-        done = failed | timed_out
         extras = {"time_outs": torch.from_numpy(timed_out), "log": {}}
-        rewards = torch.from_numpy((reward * cfg.arena.control_dt).astype(np.float32))
-        return self._obs, rewards, torch.from_numpy(done.astype(np.int64)), extras
+        rewards = torch.from_numpy((reward * self.control_dt).astype(np.float32))
+        return self._obs, rewards, torch.from_numpy((failed | timed_out).astype(np.int64)), extras
+
+    def _on_reset(self, arenas: np.ndarray) -> None:
+        """Called with the arenas just restarted, before they are observed."""
 
     def state_dict(self) -> dict[str, Any]:
         return {
@@ -171,3 +191,45 @@ class WarmupEnv(VecEnv):
 
     def close(self) -> None:
         self.arena.close()
+
+
+class WarmupEnv(LearnerEnv):
+    """N arenas, the red robot learning against the held blue one (see the module docstring).
+
+    Args:
+        skills: The Stage II model (its decoder and prior; needed unless ``cfg.joint_space``).
+        discriminator: The AMP discriminator whose score is the style reward (trained by the trainer).
+        cfg: The environment.
+    """
+
+    def __init__(
+        self,
+        skills: LatentSkillModel | None,
+        discriminator: AmpDiscriminator,
+        cfg: WarmupEnvConfig = WarmupEnvConfig(),
+    ) -> None:
+        self.env_cfg = cfg
+        self.cfg = asdict(cfg)
+        super().__init__(
+            skills,
+            discriminator,
+            arena=cfg.arena,
+            joint_space=cfg.joint_space,
+            hold_blue=True,
+            task_share=0.0,
+        )
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
+        joint, _ = self._learner_joints(actions)
+        ended = self.arena.step(joint)
+        self.last_ended = ended
+        # The arena does not restart ended bouts by itself here, so this is the state every step produced,
+        # the last step of an ended episode included.
+        r_task, terms = task_reward(StrikeState.of_robot(self.arena.sim.state, 0), self.env_cfg.task)
+        r_style = self._style_reward()
+        cfg = self.env_cfg
+        reward = blended_reward(
+            r_task, r_style, share=self.task_share, task_weight=cfg.task_weight, style_weight=cfg.style_weight
+        )
+        red_lost = ended.down[:, 0] | ended.out[:, 0]
+        return self._finish_step(ended, reward, red_lost, {**terms, "style": r_style, "task": r_task})
