@@ -180,15 +180,19 @@ def test_targets_of_a_frame_depend_on_that_frame_only(rest: RestGeometry, config
         np.testing.assert_array_equal(full.pos_w[name][7:], cut.pos_w[name])
 
 
-def _kicking_foot(rest: RestGeometry, config: RetargetConfig, T: int, *, end: float) -> dict[str, np.ndarray]:
-    """The robot's rest pose as a human whose right knee is bent by 60 degrees (the thigh raised in
-    front) and whose right toes point from flat (frame 0) to ``end`` from the shin's normal plane (last
-    frame; pi / 2 is along the shin), 2 cm to the side of the shin's line: a kick's chamber."""
+def _kicking_foot(
+    rest: RestGeometry, config: RetargetConfig, T: int, *, end: float, straight: bool = False
+) -> dict[str, np.ndarray]:
+    """The robot's rest pose as a human whose right thigh is raised in front, the knee bent by 60 degrees
+    (a kick's chamber) or ``straight`` (its extension), and whose right toes point from flat (frame 0)
+    to ``end`` from the shin's normal plane (last frame; pi / 2 is along the shin), 2 cm to the side of
+    the shin's line."""
     pos = robot_human(rest, config, T)
     hip, knee0, ankle0 = (pos[f"right_{j}"][0].copy() for j in ("thigh", "shin", "foot"))
     thigh, shin = np.linalg.norm(knee0 - hip), np.linalg.norm(ankle0 - knee0)
     knee = hip + thigh * np.array([np.sin(0.6), 0.0, -np.cos(0.6)])
-    ankle = knee + shin * np.array([-np.sin(0.45), 0.0, -np.cos(0.45)])
+    shin_angle = 0.6 if straight else -0.45
+    ankle = knee + shin * np.array([np.sin(shin_angle), 0.0, -np.cos(shin_angle)])
     shin_down = (ankle - knee) / shin
     forward = np.cross(shin_down, np.array([0.0, 1.0, 0.0]))  # normal to the shin, the toes' way
     # Angle of the foot line from the shin's normal towards the shin's line (pi / 2: along the shin).
@@ -201,11 +205,15 @@ def _kicking_foot(rest: RestGeometry, config: RetargetConfig, T: int, *, end: fl
     return pos
 
 
-def test_a_pointed_foot_keeps_its_lateral_axis(rest: RestGeometry, config: RetargetConfig) -> None:
+@pytest.mark.parametrize("straight", [False, True])
+def test_a_pointed_foot_keeps_its_lateral_axis(
+    rest: RestGeometry, config: RetargetConfig, straight: bool
+) -> None:
     """As the toes pass the shin's line, the plane of foot and shin turns half a turn about the foot line
-    within a few frames; the sole target may not follow it (the IK would turn the leg at the hip to)."""
+    within a few frames; the sole target may not follow it (the IK would turn the leg at the hip to),
+    whether the knee is bent (its hinge steadies the foot) or straight (the pelvis does)."""
     T = 60
-    pos = _kicking_foot(rest, config, T, end=np.pi / 2 + 0.2)
+    pos = _kicking_foot(rest, config, T, end=np.pi / 2 + 0.2, straight=straight)
     targets = build_targets(
         pos,
         lengths=robot_lengths(rest, config),

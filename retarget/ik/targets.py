@@ -91,28 +91,36 @@ def _torso_frame(
 
 
 FOOT_FRAME_BLEND = 0.5
-"""Angle between the foot line and the shin below which the knee's hinge axis steadies the foot's
-lateral axis [rad]."""
+"""Angle below which a plane through two segments no longer gives the foot's lateral axis by itself
+[rad]: below half of it, not at all."""
 
 
-def _foot_frame(ankle: FloatArray, toe: FloatArray, knee: FloatArray, hip: FloatArray) -> FloatArray:
+def _reliability(sine: FloatArray) -> FloatArray:
+    """0 below half the sine of :data:`FOOT_FRAME_BLEND`, 1 above it, linear in between."""
+    s0 = np.sin(FOOT_FRAME_BLEND)
+    return np.clip(2.0 * sine / s0 - 1.0, 0.0, 1.0)
+
+
+def _foot_frame(
+    ankle: FloatArray, toe: FloatArray, knee: FloatArray, hip: FloatArray, pelvis_left: FloatArray
+) -> FloatArray:
     """(T, 3, 3) human foot frames: x from the ankle to the toe, y lateral (left), z towards the shin.
 
     The lateral axis is the normal of the plane of the foot line and the shin. With the toes pointed
     along the shin (a kick) that plane is undefined: its normal spins about the foot line as the toe
     passes the shin's line, half a turn within a few frames, and the IK follows it by turning the whole
-    leg at the hip (onto the hip's other solution, where it stays). Below :data:`FOOT_FRAME_BLEND` the
-    knee's hinge axis, the normal of the thigh and the shin, is blended in, and below half that angle
-    it is the lateral axis: it is well defined whenever the knee is bent, which a pointed kick's is.
-    Frames with the foot further from the shin's line (any flat foot) are left as they were.
+    leg at the hip (onto the hip's other solution, where it stays). So the normal is blended, by how
+    well each is defined (:data:`FOOT_FRAME_BLEND`), with the knee's hinge axis (the normal of the thigh
+    and the shin, defined while the knee is bent, as a pointed kick's chamber is), and where the knee is
+    straight too (the kick's extension), with the pelvis's lateral axis ``pelvis_left``. Frames with the
+    foot well away from the shin's line (any flat foot) are left as they were.
     """
     x = _unit(toe - ankle)
     y_foot = np.asarray(np.cross(_unit(knee - ankle), x), dtype=np.float64)
-    hinge = _unit(np.asarray(np.cross(ankle - knee, hip - knee), dtype=np.float64))
-    # All hinge below half the blend angle's sine, all foot plane above it, linear in between.
-    s0 = np.sin(FOOT_FRAME_BLEND)
-    w = np.clip(2.0 - 2.0 * np.linalg.norm(y_foot, axis=-1, keepdims=True) / s0, 0.0, 1.0)
-    y = (1.0 - w) * _unit(y_foot) + w * hinge
+    hinge = np.asarray(np.cross(_unit(ankle - knee), _unit(hip - knee)), dtype=np.float64)
+    w_foot = _reliability(np.linalg.norm(y_foot, axis=-1, keepdims=True))
+    w_hinge = (1.0 - w_foot) * _reliability(np.linalg.norm(hinge, axis=-1, keepdims=True))
+    y = w_foot * _unit(y_foot) + w_hinge * _unit(hinge) + (1.0 - w_foot - w_hinge) * _unit(pelvis_left)
     y = _unit(y - np.sum(y * x, axis=-1, keepdims=True) * x)
     return np.stack((x, y, np.cross(x, y)), axis=-1)
 
@@ -270,9 +278,9 @@ def build_targets(
         hip = pelvis_pos + np.einsum("tij,j->ti", R_pelvis, rp[f"{s}_thigh"] - rp["pelvis"])
         knee = chain(hip, f"{s}_thigh", f"{s}_shin", rest.length(p[f"{s}_thigh"], p[f"{s}_shin"]))
         ankle = chain(knee, f"{s}_shin", f"{s}_foot", rest.length(p[f"{s}_shin"], p[f"{s}_foot"]))
-        R_foot_h = _foot_frame(H[f"{s}_foot"], H[f"{s}_toe"], H[f"{s}_shin"], H[f"{s}_thigh"]) @ _rot_y(
-            -foot_pitch[s]
-        )
+        R_foot_h = _foot_frame(
+            H[f"{s}_foot"], H[f"{s}_toe"], H[f"{s}_shin"], H[f"{s}_thigh"], H["left_thigh"] - H["right_thigh"]
+        ) @ _rot_y(-foot_pitch[s])
         if ankle_pitch_range is not None:
             R_foot_h = R_foot_h @ _rot_y_each(-_ankle_excess(H, s, foot_pitch[s], ankle_pitch_range[s]))
         # The robot's foot at rest: forward along its own x axis, up along the shin.
