@@ -57,18 +57,7 @@ def full(arena: Arena, steps: int) -> float:
         arena.goal()
         s = arena.sim.state
         for k in range(2):
-            task_reward(
-                StrikeState(
-                    root_pos_w=s.qpos[:, k, :3],
-                    root_quat=s.qpos[:, k, 3:7],
-                    root_vel_w=s.qvel[:, k, :3],
-                    fist_pos_w=s.fist_pos_w[:, k],
-                    fist_vel_w=s.fist_vel_w[:, k],
-                    fist_force=s.fist_force[:, k],
-                    target_pos_w=s.torso_pos_w[:, 1 - k],
-                    target_vel_w=s.torso_vel_w[:, 1 - k],
-                )
-            )
+            task_reward(StrikeState.of_robot(s, k))
     return n * steps / (time.perf_counter() - start)
 
 

@@ -83,8 +83,7 @@ def resample(motion: Motion, fps: float, *, method: Literal["linear", "cubic"] =
     i1 = np.minimum(i0 + 1, T - 1)
     w = u - i0
 
-    pos0, pos1 = motion.local_pos[i0], motion.local_pos[i1]
-    q0, q1 = motion.local_quat[i0], motion.local_quat[i1]
+    pos0, q0 = motion.local_pos[i0], motion.local_quat[i0]
     if method == "cubic" and T >= 4:
         knots = np.arange(T, dtype=np.float64)
         local_pos = CubicSpline(knots, motion.local_pos, axis=0)(u)
@@ -93,9 +92,9 @@ def resample(motion: Motion, fps: float, *, method: Literal["linear", "cubic"] =
         local_pos[:, constant] = motion.local_pos[0][constant]
         local_quat = rot.spline(knots, motion.local_quat, u)
     else:
-        local_pos = pos0 + w[:, None, None] * (pos1 - pos0)
+        local_pos = pos0 + w[:, None, None] * (motion.local_pos[i1] - pos0)
         weights = np.broadcast_to(w[:, None], q0.shape[:2])
-        local_quat = rot.slerp(q0, q1, weights)
+        local_quat = rot.slerp(q0, motion.local_quat[i1], weights)
     # Exact copies where a new frame falls on a source frame (interpolation leaves rounding there).
     exact = w == 0.0
     local_pos[exact] = pos0[exact]

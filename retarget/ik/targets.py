@@ -125,12 +125,7 @@ def _foot_frame(
     return np.stack((x, y, np.cross(x, y)), axis=-1)
 
 
-def _rot_y(angle: float) -> FloatArray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rot_y_each(angle: FloatArray) -> FloatArray:
+def _rot_y(angle: FloatArray) -> FloatArray:
     """(T, 3, 3) rotations about y by each of (T,) angles [rad]."""
     c, s = np.cos(angle), np.sin(angle)
     out = np.zeros((len(angle), 3, 3))
@@ -280,9 +275,12 @@ def build_targets(
         ankle = chain(knee, f"{s}_shin", f"{s}_foot", rest.length(p[f"{s}_shin"], p[f"{s}_foot"]))
         R_foot_h = _foot_frame(
             H[f"{s}_foot"], H[f"{s}_toe"], H[f"{s}_shin"], H[f"{s}_thigh"], H["left_thigh"] - H["right_thigh"]
-        ) @ _rot_y(-foot_pitch[s])
+        )
+        # The flat foot's pitch is taken out of the foot frame, and with it any pitch beyond the ankle.
+        pitch = np.full(T, foot_pitch[s])
         if ankle_pitch_range is not None:
-            R_foot_h = R_foot_h @ _rot_y_each(-_ankle_excess(H, s, foot_pitch[s], ankle_pitch_range[s]))
+            pitch += _ankle_excess(H, s, foot_pitch[s], ankle_pitch_range[s])
+        R_foot_h = R_foot_h @ _rot_y(-pitch)
         # The robot's foot at rest: forward along its own x axis, up along the shin.
         R_foot_r0 = frames.frame_from_xz(rr[f"{s}_foot"][:, 0], rp[f"{s}_shin"] - rp[f"{s}_foot"])
         R_foot = R_foot_h @ (R_foot_r0.T @ rr[f"{s}_sole"])
