@@ -6,7 +6,9 @@ command, printed before it runs, and each long step continues where it stopped (
    ``OUT/lib``: Bandai's ``walk_normal_001`` (tag ``move``), ``punch_normal_001`` with the balance pass
    (``strike``; ``--punch-clip`` reuses an existing retarget, so that a tracker already trained on it
    covers it: teachers are matched to clips by content id), and the stretch 3-12 s of the assimp boxing
-   take (warm-up footwork and punches, ``move+strike``);
+   take (warm-up footwork and punches, ``move+strike``); then add the default pose held for 10 s
+   (``robostriker robot stand``, tag ``stand``) and release all four as ``v1.1.0``, the release the
+   students learn;
 2. ``teachers``: ``train tracker`` on each clip alone, ``--minutes`` of wall time each (the README's
    tracker settings), pinned to two cores; ``--teacher CLIP=RUN`` takes an existing run for a clip instead;
 3. ``students``: ``train distill`` from those teachers for each ``--kinds`` entry, then ``eval distill``
@@ -46,7 +48,17 @@ CLIPS = {
         "move+strike",
         ["--start", "3", "--end", "12"],
     ),
+    # No source: `robostriker robot stand` writes the default pose held for 10 s, the quiet stance that
+    # the prior-only runs start from and that no mocap clip holds.
+    "stand": (None, "stand", []),
 }
+VERSION = "v1.1.0"
+RELEASES = {
+    "v1.0.0": ("walk_normal_001", "punch_normal_001", "boxing_toes_100hz"),
+    "v1.1.0": tuple(CLIPS),
+}
+#: Wall-time caps of teachers that need less than ``--minutes`` [min]: a held pose trains quickly.
+TEACHER_MINUTES = {"stand": 15.0}
 TRACKER_FLAGS = [
     "--envs", "128", "--save-every", "25", "--seed", "0", "--no-randomize", "--torch-threads", "1",
     "--hidden-dims", "256", "128", "64", "--reward-sigma", "root_pos=0.1",
@@ -60,35 +72,45 @@ def run(cmd: list[str], *, check: bool = True, prefix: list[str] | None = None) 
 
 
 def prepare(out: Path, punch_clip: Path | None) -> None:
-    missing = [str(src) for src, _, _ in CLIPS.values() if not src.is_file()]
+    missing = [str(src) for src, _, _ in CLIPS.values() if src is not None and not src.is_file()]
     if missing:
         sys.exit(
             f"error: development clips not found: {', '.join(missing)} (only development machines have them)"
         )
     rt = out / "rt"
-    files = []
-    for name, (src, tag, flags) in CLIPS.items():
-        if name == "punch_normal_001" and punch_clip is not None:
-            files.append((punch_clip, tag))
-            continue
-        run([*RS, "retarget", str(src), "-o", str(rt), "--fps", "50", *flags])
-        files.append((rt / f"{name}.npz", tag))
     lib = out / "lib"
     if not (lib / "manifest.json").exists():
         run([*RS, "library", "init", str(lib)])
-    for path, tag in files:
-        run([*RS, "library", "add", str(lib), str(path), "--tag", tag])
-    run(
-        [
-            *RS,
-            "library",
-            "release",
-            str(lib),
-            "v1.0.0",
-            "-m",
-            "Stage II benchmark: walk, punch, boxing stretch",
-        ]
-    )
+    # Each step is skipped where an earlier run of `prepare` did it, so a library released with fewer
+    # clips grows a release (and keeps the teachers trained on its clips).
+    manifest = json.loads((lib / "manifest.json").read_text())
+    for version, names in RELEASES.items():
+        for name in names:
+            if name in manifest.get("clips", {}):
+                continue
+            src, tag, flags = CLIPS[name]
+            if name == "punch_normal_001" and punch_clip is not None:
+                path = punch_clip
+            elif src is None:
+                run([*RS, "robot", "stand", "g1", "-o", str(rt), "--seconds", "10", "--fps", "50"])
+                path = rt / "stand.npz"
+            else:
+                run([*RS, "retarget", str(src), "-o", str(rt), "--fps", "50", *flags])
+                path = rt / f"{name}.npz"
+            run([*RS, "library", "add", str(lib), str(path), "--tag", tag])
+        if not (lib / "releases" / f"{version}.json").exists():
+            run(
+                [
+                    *RS,
+                    "library",
+                    "release",
+                    str(lib),
+                    version,
+                    "-m",
+                    f"Stage II benchmark: {', '.join(names)}",
+                ]
+            )
+        manifest = json.loads((lib / "manifest.json").read_text())
 
 
 def teachers(out: Path, minutes: float, iterations: int, given: dict[str, Path]) -> None:
@@ -97,11 +119,12 @@ def teachers(out: Path, minutes: float, iterations: int, given: dict[str, Path])
             print(f"# {name}: teacher {given[name]} (given)")
             continue
         run_dir = out / "teachers" / name
-        budget = ["timeout", "-s", "TERM", f"{minutes}m", "taskset", "-c", "0,1"]
+        budget = ["timeout", "-s", "TERM", f"{min(minutes, TEACHER_MINUTES.get(name, minutes))}m"]
+        budget += ["taskset", "-c", "0,1"]
         if (run_dir / "config.json").exists():
             cmd = [*RS, "train", "tracker", "--resume", str(run_dir)]
         else:
-            cmd = [*RS, "train", "tracker", str(out / "lib"), "--version", "v1.0.0", "--clips", name]
+            cmd = [*RS, "train", "tracker", str(out / "lib"), "--version", VERSION, "--clips", name]
             cmd += ["-o", str(run_dir), "--iterations", str(iterations), *TRACKER_FLAGS]
         run(cmd, check=False, prefix=budget)
     (out / "teachers.json").write_text(
@@ -123,7 +146,7 @@ def students(out: Path, iterations: int, kinds: list[str], envs: int) -> int:
                 "distill",
                 str(out / "lib"),
                 "--version",
-                "v1.0.0",
+                VERSION,
                 "--teacher",
                 *table.values(),
             ]
@@ -137,7 +160,8 @@ def students(out: Path, iterations: int, kinds: list[str], envs: int) -> int:
                 "--latent",
                 kind,
             ]
-        run(cmd, check=False, prefix=["taskset", "-c", "0,1"])
+        if run(cmd, check=False, prefix=["taskset", "-c", "0,1"]) != 0:
+            sys.exit(f"error: training the {kind} student failed (above); nothing evaluated")
         evaluation = run_dir / "eval.json"
         with open(evaluation, "w") as f:
             print("$", shlex.join(["robostriker", "eval", "distill", str(run_dir), "--json"]), flush=True)

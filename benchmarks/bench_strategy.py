@@ -17,6 +17,7 @@ can be spread over several sittings.
 Usage::
 
     python benchmarks/bench_strategy.py warmup --skills SKILLS --out OUT [--minutes 119]
+        [--policies latent joint]
     python benchmarks/bench_strategy.py evaluate --out OUT [--bouts 20]
     python benchmarks/bench_strategy.py selfplay --out OUT [--minutes 30] [--algos ls-nfsp naive-sp ...]
     python benchmarks/bench_strategy.py tournament --out OUT [--bouts 20]
@@ -58,11 +59,11 @@ def train(kind: str, source: Path, run_dir: Path, minutes: float, extra: list[st
     run(cmd, check=False, prefix=budget(minutes))
 
 
-def warmup(skills: Path, out: Path, minutes: float) -> None:
+def warmup(skills: Path, out: Path, minutes: float, policies: list[str]) -> None:
     if not (skills / "skills.json").is_file():
         sys.exit(f"error: --skills: {skills} is not a `robostriker export skills` folder")
-    train("warmup", skills, out / "warmup" / "latent", minutes, [])
-    train("warmup", skills, out / "warmup" / "joint", minutes, ["--joint-space"])
+    for name in policies:
+        train("warmup", skills, out / "warmup" / name, minutes, [] if name == "latent" else ["--joint-space"])
 
 
 def evaluate(out: Path, bouts: int) -> int:
@@ -119,6 +120,13 @@ def main() -> int:
     w.add_argument("--skills", type=Path, required=True, help="a `robostriker export skills` folder")
     w.add_argument("--out", type=Path, required=True)
     w.add_argument("--minutes", type=float, default=119.0)
+    w.add_argument(
+        "--policies",
+        nargs="+",
+        default=["latent", "joint"],
+        choices=["latent", "joint"],
+        help="which warm-up runs to train or continue (latent: the residual latent policy; joint: 29-DoF)",
+    )
     e = sub.add_parser("evaluate")
     e.add_argument("--out", type=Path, required=True)
     e.add_argument("--bouts", type=int, default=20)
@@ -135,7 +143,7 @@ def main() -> int:
     ):
         sys.exit("error: this step needs taskset and timeout (util-linux, coreutils)")
     if args.step == "warmup":
-        warmup(args.skills, args.out, args.minutes)
+        warmup(args.skills, args.out, args.minutes, args.policies)
         return 0
     if args.step == "evaluate":
         return evaluate(args.out, args.bouts)

@@ -91,15 +91,41 @@ class RobotExport:
         return 0
 
 
+@dataclass(frozen=True)
+class RobotStand:
+    """Write the robot's default standing pose, held still, as a clip (DIR/stand.npz and its report):
+    the quiet stance a library needs for a latent prior to fall back on."""
+
+    robot: tyro.conf.Positional[str] = "g1"
+    """Robot name."""
+    seconds: float = 10.0
+    """Duration [s]."""
+    fps: float = 50.0
+    """Frame rate [Hz]."""
+    out: Annotated[Path, tyro.conf.arg(aliases=["-o"])] = Path("out/stand")
+    """Output folder."""
+
+    def run(self) -> int:
+        from robostriker.retarget.formats.importers import write_clip
+        from robostriker.retarget.robot.poses import standing_clip
+        from robostriker.retarget.robot.registry import robot_info
+
+        robot_info(self.robot)  # an unknown robot is an error that lists the known ones
+        path, _ = write_clip(standing_clip(seconds=self.seconds, fps=self.fps), self.out, "stand")
+        sys.stdout.write(f"{path}\n")
+        return 0
+
+
 Robot = (
     Annotated[RobotInfo, tyro.conf.subcommand("info")]
     | Annotated[RobotExport, tyro.conf.subcommand("export")]
+    | Annotated[RobotStand, tyro.conf.subcommand("stand")]
 )
 
 
 @dataclass(frozen=True)
 class RobotCmd:
-    """Robot models: `robot info g1`, `robot export g1 --format urdf -o DIR`."""
+    """Robot models: `robot info g1`, `robot export g1 --format urdf -o DIR`, `robot stand g1 -o DIR`."""
 
     action: Robot
 

@@ -47,6 +47,13 @@ class TrainDistill:
     """Iterations between checkpoints."""
     handover_iterations: int = 100
     """Iterations over which control passes from the teachers to the student (linearly)."""
+    learning_rate: float = 5e-4
+    """Adam's learning rate at the first iteration."""
+    final_learning_rate: float = 5e-5
+    """Adam's learning rate at the last iteration (a half cosine between the two)."""
+    prior_share: float = 0.0
+    """Share of the environments where the student acts on codes sampled from its prior, not its encoder
+    (the teachers label those states too: the prior-driven policy then learns to recover)."""
     randomize: bool | None = None
     """Domain randomisation (default: as the first teacher was trained)."""
     resume: Path | None = None
@@ -83,6 +90,9 @@ class TrainDistill:
                 torch_threads=self.torch_threads,
                 randomize=self.randomize,
                 handover_iterations=self.handover_iterations,
+                prior_share=self.prior_share,
+                learning_rate=self.learning_rate,
+                final_learning_rate=self.final_learning_rate,
                 latent=latent,
             )
         except ValueError as exc:

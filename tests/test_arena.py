@@ -162,6 +162,41 @@ def _place(arena, red_xy, blue_xy, *, blue_lying: bool = False) -> None:  # type
     arena.sim.set_state(np.arange(2), qpos, np.zeros((2, 2, 35)))
 
 
+def test_a_foot_box_on_the_floor_is_no_fall() -> None:
+    """The foot's box sits 9 mm above its sole spheres: a foot sunk 12 mm into the floor (a hard landing)
+    puts it down, and that must not end the bout (a lying robot does: the bout-end test)."""
+    arena = _arena()
+    try:
+        _place(arena, (0.0, 0.0), (1.5, 0.0))
+        qpos = arena.sim.state.qpos.copy()
+        qpos[:, 0, 2] -= 0.012
+        arena.sim.set_state(np.arange(2), qpos, np.zeros((2, 2, 35)))
+        box = mujoco.mj_name2id(arena.sim.model, mujoco.mjtObj.mjOBJ_GEOM, f"{RED}left_foot_collision")
+        data = arena.sim.datas[0]
+        assert any(box in pair for pair in data.contact.geom[: data.ncon])
+        assert not arena.sim.state.floor_contact.any()
+    finally:
+        arena.close()
+
+
+def test_an_arena_whose_physics_blows_up_ends_its_bout_as_a_draw(caplog: pytest.LogCaptureFixture) -> None:
+    """MuJoCo resets the data of a simulation that blew up; the bout must not go on from that reset."""
+    arena = _arena()
+    try:
+        _place(arena, (0.0, 0.0), (1.5, 0.0))
+        qvel = np.zeros((2, 2, 35))
+        qvel[1, 0, 20] = 1e12  # a joint velocity MuJoCo refuses
+        arena.sim.set_state(np.arange(2), arena.sim.state.qpos.copy(), qvel)
+        with caplog.at_level("WARNING"):
+            ended = arena.step(np.zeros((2, 2, 29)))
+        assert arena.sim.state.diverged.tolist() == [False, True]
+        assert ended.arena.tolist() == [1] and ended.outcome.tolist() == [0]
+        assert "diverged" in caplog.text
+        assert arena.step(np.zeros((2, 2, 29))).arena.size == 0  # restarted, and stable again
+    finally:
+        arena.close()
+
+
 def test_the_goal_observation_is_fists_against_torsos_in_the_ego_frame() -> None:
     arena = _arena()
     try:

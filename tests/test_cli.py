@@ -126,6 +126,37 @@ def test_robot_export_writes_a_loadable_file(tmp_path: Path, fmt: str) -> None:
         assert model.nv == 35
 
 
+def test_robot_stand_writes_a_still_standing_clip_that_validates_and_joins_a_library(tmp_path: Path) -> None:
+    import numpy as np
+
+    from robostriker.retarget.clip import load_clip
+    from robostriker.retarget.robot import g1_model
+
+    res = run_cli("robot", "stand", "g1", "--seconds", "2", "-o", str(tmp_path / "out"))
+    assert res.returncode == 0, res.stderr
+    clip = load_clip(Path(res.stdout.strip()))
+    assert clip.num_frames == 101 and clip.fps == 50.0
+    np.testing.assert_allclose(clip.qpos, np.tile(g1_model.default_qpos(), (101, 1)))
+    assert np.abs(clip.joint_vel).max() == 0.0 and clip.contacts.all()
+    assert (
+        json.loads((tmp_path / "out" / "stand.report.json").read_text())["metrics"]["ground_penetration_m"]
+        < 1e-3
+    )
+    assert run_cli("validate", str(tmp_path / "out" / "stand.npz")).returncode == 0
+    assert run_cli("library", "init", str(tmp_path / "lib")).returncode == 0
+    added = run_cli(
+        "library", "add", str(tmp_path / "lib"), str(tmp_path / "out" / "stand.npz"), "--tag", "stand"
+    )
+    assert added.returncode == 0, added.stderr
+
+
+def test_robot_stand_refuses_a_duration_that_is_not_positive(tmp_path: Path) -> None:
+    res = run_cli("robot", "stand", "g1", "--seconds", "0", "-o", str(tmp_path / "out"))
+    assert res.returncode == EXIT_BAD_INPUT
+    assert res.stderr.strip() == "error: seconds: expected a positive duration [s], got 0.0"
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize(
     ("argv", "got", "expected"),
     [

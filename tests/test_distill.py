@@ -4,6 +4,7 @@ a user meets (a clip no teacher covers, a teacher of another layout, a missing r
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import os
 import subprocess
@@ -97,6 +98,46 @@ def test_dagger_labels_come_from_the_teacher_on_the_students_own_states(setup: t
             storage.clear()
     finally:
         s.env.close()
+
+
+def test_prior_share_lets_a_fixed_share_of_environments_act_on_the_priors_codes(
+    setup: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    s = build(config(setup, prior_share=0.25))
+    marker = 0.123
+    seen: list[int] = []
+
+    def from_prior(proprio: torch.Tensor, *, sample: bool = True) -> torch.Tensor:
+        assert sample
+        seen.append(proprio.shape[0])
+        return torch.full((proprio.shape[0], 29), marker)
+
+    monkeypatch.setattr(s.model, "act_from_prior", from_prior)
+    try:
+        storage = make_storage(s)
+        collect(s, storage, beta=0.0)
+        executed = storage.actions  # (steps, envs, 29)
+        assert seen == [2] * 8  # a quarter of the 8 environments, at each of the 8 steps
+        assert bool((executed[:, :2] == marker).all())
+        assert not bool((executed[:, 2:] == marker).any())
+        # The labels are the teacher's everywhere, whoever drove.
+        assert not bool((storage.privileged_actions == marker).any())
+    finally:
+        s.env.close()
+    with pytest.raises(ValueError, match=r"prior_share: expected a share in \[0, 1\], got 1.5"):
+        config(setup, prior_share=1.5)
+
+
+def test_the_learning_rate_falls_on_a_half_cosine_to_its_final_value() -> None:
+    cfg = DistillConfig(library="x", version="v", teachers=("t",), iterations=5, learning_rate=1e-3)
+    rates = [cfg.lr(i) for i in range(1, 6)]
+    assert rates[0] == pytest.approx(1e-3) and rates[-1] == pytest.approx(cfg.final_learning_rate)
+    assert rates[2] == pytest.approx((1e-3 + cfg.final_learning_rate) / 2)
+    assert all(a > b for a, b in itertools.pairwise(rates))
+    constant = dataclasses.replace(cfg, final_learning_rate=1e-3)
+    assert [constant.lr(i) for i in range(1, 6)] == pytest.approx([1e-3] * 5)
+    with pytest.raises(ValueError, match="final_learning_rate: expected a rate in"):
+        dataclasses.replace(cfg, final_learning_rate=2e-3)
 
 
 def test_beta_hands_control_over_linearly() -> None:

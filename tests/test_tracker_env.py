@@ -249,3 +249,21 @@ def test_limb_floor_contacts_are_frictionless_and_the_soles_keep_friction() -> N
     assert len(dims["limb"]) >= 10 and dims["sole"], dims
     assert set(dims["limb"]) == {1}
     assert set(dims["sole"]) == {3}
+
+
+def test_a_foot_box_on_the_floor_counts_as_ground_contact_but_not_as_a_fall() -> None:
+    """The tracker's penalty counts every floor contact off the soles; a fall needs a body off the feet.
+    The foot's box sits 9 mm above its sole spheres, so a robot sunk 12 mm (a hard landing) puts both
+    boxes on the floor; a robot lying on its side puts its limbs there."""
+    sim = BatchedSim(2, threads=1)
+    try:
+        qpos = np.tile(g1_model.default_qpos(), (2, 1))
+        qpos[0, 2] -= 0.012
+        qpos[1, 2] = 0.15
+        qpos[1, 3:7] = rot.from_euler("x", np.array([np.pi / 2]))[0]
+        sim.set_state(np.arange(2), qpos, np.zeros((2, 35)))
+        s = sim.state
+        assert s.foot_contact[0].all() and s.ground_contacts[0] > 0 and s.fall_contacts[0] == 0
+        assert s.fall_contacts[1] > 0 and s.ground_contacts[1] >= s.fall_contacts[1]
+    finally:
+        sim.close()

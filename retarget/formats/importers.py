@@ -567,12 +567,7 @@ def _import_file(
             "the output would replace this input; choose another output folder (-o)", path=source
         )
     clip, fmt_found, detail = _import(source, fmt, fps_in)
-    metrics = _report_metrics(clip)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    save_clip(clip, clip_path)
-    # The report goes last, as retarget writes it: with the clip's provenance, so `library add` takes
-    # its metrics.
-    write_json(report_path, {"metrics": metrics, "provenance": clip.provenance})
+    write_clip(clip, out_dir, stem)
     return ImportOutcome(
         source=source,
         status="ok",
@@ -583,6 +578,20 @@ def _import_file(
         fps=clip.fps,
         seconds=time.perf_counter() - start,
     )
+
+
+def write_clip(clip: RobotClip, out_dir: Path, stem: str) -> tuple[Path, Path]:
+    """Write ``<out_dir>/<stem>.npz`` and its ``<stem>.report.json`` (the quality metrics that
+    ``retarget`` reports, and the clip's provenance); returns both paths."""
+    clip_path = out_dir / f"{stem}.npz"
+    report_path = out_dir / f"{stem}.report.json"
+    metrics = _report_metrics(clip)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    save_clip(clip, clip_path)
+    # The report goes last, as retarget writes it: with the clip's provenance, so `library add` takes
+    # its metrics.
+    write_json(report_path, {"metrics": metrics, "provenance": clip.provenance})
+    return clip_path, report_path
 
 
 def _report_metrics(clip: RobotClip) -> dict[str, Any]:

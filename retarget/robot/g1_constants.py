@@ -569,6 +569,8 @@ JOINTS: tuple[Joint, ...] = tuple(b.joint for b in BODIES if b.joint is not None
 JOINT_NAMES: tuple[str, ...] = tuple(j.name for j in JOINTS)
 NUM_JOINTS = len(JOINTS)
 """29 actuated joints; with the floating base, nq = 36 and nv = 35."""
+FOOT_BODIES: tuple[str, str] = ("left_ankle_roll_link", "right_ankle_roll_link")
+"""The left and right foot: their geoms (sole spheres and the foot box) may touch the floor in a stance."""
 TOTAL_MASS: float = sum(b.inertial.mass for b in BODIES)
 """[kg]"""
 

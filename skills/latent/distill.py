@@ -7,13 +7,18 @@ then fits the model to what the teachers did:
 - **acting**: in each environment and step the teacher's action is executed with probability ``beta``
   and the student's (the decoder at a code sampled from the encoder) otherwise. ``beta`` falls linearly
   from 1 at the first iteration to 0 after ``handover_iterations``: the student first learns on the
-  teachers' own states, then on the states its own actions lead to (Ross et al., DAgger);
+  teachers' own states, then on the states its own actions lead to (Ross et al., DAgger). With
+  ``prior_share``, a fixed share of the environments lets the student act on codes sampled from its
+  prior instead (the reference-free policy Stage III starts from), so the teachers label the states
+  that policy drifts into as well; the loss is the same everywhere;
 - **labelling**: the frozen teacher of each environment's clip labels every visited state with its mean
   action (:class:`~.teachers.TeacherSet`), whoever acted;
 - **fitting**: ``epochs`` passes of ``mini_batches`` shuffled mini-batches over that rollout, on the loss
   of :meth:`~.model.LatentSkillModel.loss`, with Adam. As in rsl-rl-lib's ``Distillation``, each update
   fits the newest rollout only (no aggregated data set); its ``RolloutStorage`` holds the rollout, and its
-  running normalisers the model's inputs.
+  running normalisers the model's inputs. The learning rate falls on a half cosine over the run
+  (``learning_rate`` to ``final_learning_rate``): with a constant rate the model kept moving with each
+  new rollout, and checkpoints 50 iterations apart tracked a clip with 97% and 52% success.
 
 A run folder is laid out as a tracker run's (``config.json`` with ``"kind": "distill"``, ``metrics.csv``,
 ``tb/``, ``learning_curve.png``, ``checkpoints/``), and its checkpoints hold everything that decides the
@@ -27,6 +32,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import math
 import os
 import time
 from collections.abc import Callable
@@ -87,9 +93,14 @@ class DistillConfig:
         randomize: Domain randomisation (None: the first CPU teacher's setting).
         steps_per_env: Control steps per environment per iteration.
         handover_iterations: Iterations over which ``beta`` (the share of teacher actions) falls from 1 to 0.
+        prior_share: Share of the environments in which the student acts on codes sampled from the prior
+            instead of the encoder (the policy that Stage III and the prior-only runs start from), so
+            that the states that policy drifts into are labelled by the teachers too.
         epochs: Passes over each rollout.
         mini_batches: Mini-batches per pass.
-        learning_rate: Adam's learning rate.
+        learning_rate: Adam's learning rate at the first iteration.
+        final_learning_rate: Adam's learning rate at the last iteration; it falls from ``learning_rate``
+            on a half cosine (equal values keep it constant).
         max_grad_norm: Gradient clipping norm.
         latent: The model.
     """
@@ -109,9 +120,11 @@ class DistillConfig:
     randomize: bool | None = None
     steps_per_env: int = 24
     handover_iterations: int = 100
+    prior_share: float = 0.0
     epochs: int = 5
     mini_batches: int = 4
     learning_rate: float = 5e-4
+    final_learning_rate: float = 5e-5
     max_grad_norm: float = 1.0
     latent: LatentConfig = field(default_factory=LatentConfig)
 
@@ -131,8 +144,22 @@ class DistillConfig:
             raise ValueError(
                 f"handover_iterations: expected a non-negative count, got {self.handover_iterations}"
             )
+        if not 0.0 <= self.prior_share <= 1.0:
+            raise ValueError(f"prior_share: expected a share in [0, 1], got {self.prior_share}")
         if not self.learning_rate > 0:
             raise ValueError(f"learning_rate: expected a positive rate, got {self.learning_rate}")
+        if not 0 < self.final_learning_rate <= self.learning_rate:
+            raise ValueError(
+                f"final_learning_rate: expected a rate in (0, learning_rate = {self.learning_rate}], "
+                f"got {self.final_learning_rate}"
+            )
+
+    def lr(self, iteration: int) -> float:
+        """Adam's learning rate at an iteration (counted from 1): a half cosine from ``learning_rate`` at
+        the first to ``final_learning_rate`` at the last of ``iterations``."""
+        progress = min(max((iteration - 1) / max(self.iterations - 1, 1), 0.0), 1.0)
+        weight = 0.5 * (1.0 + math.cos(math.pi * progress))
+        return self.final_learning_rate + (self.learning_rate - self.final_learning_rate) * weight
 
     def beta(self, iteration: int) -> float:
         """The share of teacher actions at an iteration (counted from 1)."""
@@ -147,6 +174,7 @@ METRIC_COLUMNS = (
     "steps_per_s",
     "iteration_s",
     "beta",
+    "learning_rate",
     "loss",
     "reconstruction",
     "kl",
@@ -353,6 +381,9 @@ def iteration(s: Student, storage: RolloutStorage, it: int) -> dict[str, Any]:
     cfg, env = s.cfg, s.env
     t0 = time.perf_counter()
     beta = cfg.beta(it)
+    lr = cfg.lr(it)
+    for group in s.optimizer.param_groups:
+        group["lr"] = lr
     rollout = collect(s, storage, beta=beta)
     seconds = time.perf_counter() - t0
     losses = fit(s, storage)
@@ -363,6 +394,7 @@ def iteration(s: Student, storage: RolloutStorage, it: int) -> dict[str, Any]:
         "env_steps": it * n,
         "steps_per_s": n / seconds,
         "beta": beta,
+        "learning_rate": lr,
         **losses,
         **rollout,
         "policy_hash": model_hash(s.model),
@@ -383,12 +415,19 @@ def collect(s: Student, storage: RolloutStorage, *, beta: float) -> dict[str, An
     success: list[np.ndarray] = []
     student_error = 0.0
     obs = env.get_observations()
+    # The first environments act on the prior's codes: a fixed set, so that their episodes are whole
+    # prior-driven trajectories.
+    from_prior = torch.arange(env.num_envs) < round(cfg.prior_share * env.num_envs)
     model.eval()
     with torch.inference_mode():
         for _ in range(cfg.steps_per_env):
             actor = obs["actor"]
+            proprio = actor[:, s.proprio_columns]
             labels = s.teachers.act(obs, env.clip)
-            student = model.act(actor, actor[:, s.proprio_columns], sample=True)
+            student = model.act(actor, proprio, sample=True)
+            if from_prior.any():
+                prior_acts = model.act_from_prior(proprio[from_prior], sample=True)
+                student[from_prior] = prior_acts
             teacher_acts = torch.rand(env.num_envs, generator=s.mix_rng) < beta
             actions = torch.where(teacher_acts[:, None], labels, student)
             student_error += float(((student - labels) ** 2).sum(-1).mean())

@@ -19,7 +19,8 @@ Three parts:
 - **prior only**: no reference at all; every 20 ms the prior proposes a code from proprioception, and
   the decoder acts on it. Episodes start standing still in the default pose, or in random states of the
   release's clips, and last up to :attr:`DistillEvalConfig.prior_seconds`. A robot has *fallen* when a
-  body other than the soles touches the floor or the pelvis drops below :data:`FALL_HEIGHT`. Reported:
+  body other than the feet touches the floor or the pelvis drops below :data:`FALL_HEIGHT` (a foot's
+  box on the floor, as in a heel strike or a toe-off, is no fall). Reported:
   the share of episodes that stayed up to the end, the mean time up, and the paper's base orientation
   stability ``BOS = E[exp(-||g_base - g_world||^2)]`` over the steps before a fall (1 upright, ``e^-2``
   lying flat).
@@ -234,7 +235,7 @@ def prior_rollout(
             sim.step(pd_targets(action, env_cfg.action))
             sim.finish_gather()
             s = sim.state
-            fallen = (s.ground_contacts > 0) | (s.qpos[:, 2] < FALL_HEIGHT)
+            fallen = (s.fall_contacts > 0) | (s.qpos[:, 2] < FALL_HEIGHT)
             up &= ~fallen
             steps_up += up
             g_b = rot.rotate(rot.conj(s.qpos[:, 3:7]), np.broadcast_to(GRAVITY_W, (n, 3)))

@@ -21,7 +21,7 @@ The teacher's observation split, term by term (:data:`TERM_KINDS`):
   columns of its rotation matrix (``ref_root_rot6d_b``, 4 x 6);
 - **privileged**, the critic's only: base linear velocity in the base frame (3), global base pose
   (position 3, orientation 6), every body's pose in the base frame (B x (3 + 6)), and contacts (left and
-  right sole touching, self-contact count, non-foot floor contact count: 4).
+  right sole touching, self-contact count, count of floor contacts by geoms other than the soles: 4).
 
 The actor with state estimation (the default, 269 values) gets proprioception, the reference and the
 global terms, in the order of :func:`layout`. Without state estimation (``state_estimation=False``,

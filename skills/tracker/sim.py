@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robostriker.mocap import rotations as rot
+from robostriker.retarget.robot import g1_constants as c
 from robostriker.retarget.robot import g1_model
 from robostriker.skills.tracker.pool import ChunkPool
 
@@ -98,6 +99,8 @@ class SimState:
         foot_contact: (N, 2) whether the left and right sole touch the floor.
         self_contacts: (N,) number of penetrating robot-robot contacts.
         ground_contacts: (N,) number of floor contacts by geoms other than the soles.
+        fall_contacts: (N,) number of floor contacts by geoms off the feet (a fall; a foot's box on
+            the floor, a heel strike or a toe-off, is not one).
     """
 
     qpos: FloatArray
@@ -109,6 +112,7 @@ class SimState:
     foot_contact: NDArray[np.bool_]
     self_contacts: FloatArray
     ground_contacts: FloatArray
+    fall_contacts: FloatArray
 
 
 class BatchedSim:
@@ -143,6 +147,7 @@ class BatchedSim:
             foot_contact=np.zeros((num_envs, 2), dtype=bool),
             self_contacts=np.zeros(num_envs),
             ground_contacts=np.zeros(num_envs),
+            fall_contacts=np.zeros(num_envs),
         )
         self._ctrl = np.zeros((num_envs, base.nu))
         self._cvel = np.zeros((num_envs, nb, 6))
@@ -159,9 +164,11 @@ class BatchedSim:
 
     def _classify_geoms(self, model: mujoco.MjModel) -> None:
         floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-        # kind: 0 floor, 1 left sole, 2 right sole, 3 other robot geom. One lookup per contact pair then
-        # classifies every contact of a step without a Python branch per contact.
-        kind = np.full(model.ngeom, 3, dtype=np.int64)
+        feet = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in c.FOOT_BODIES}
+        # kind: 0 floor, 1 left sole, 2 right sole, 3 another geom of a foot, 4 any other robot geom. One
+        # lookup per contact pair then classifies every contact of a step without a Python branch per
+        # contact.
+        kind = np.full(model.ngeom, 4, dtype=np.int64)
         kind[floor] = 0
         for g in range(model.ngeom):
             name = model.geom(g).name
@@ -169,6 +176,8 @@ class BatchedSim:
                 kind[g] = 1
             elif name.startswith("right_sole"):
                 kind[g] = 2
+            elif int(model.geom_bodyid[g]) in feet:
+                kind[g] = 3
         self._geom_kind = kind
 
     def close(self) -> None:
@@ -225,6 +234,7 @@ class BatchedSim:
             s.foot_contact[:] = False
             s.self_contacts[:] = 0.0
             s.ground_contacts[:] = 0.0
+            s.fall_contacts[:] = 0.0
             return
         env = np.repeat(np.arange(self.num_envs), counts)
         kinds = self._geom_kind[np.concatenate(self._contact_geom)]
@@ -234,7 +244,8 @@ class BatchedSim:
         n = self.num_envs
         s.foot_contact[:, 0] = np.bincount(env, weights=with_floor & (hi == 1), minlength=n) > 0
         s.foot_contact[:, 1] = np.bincount(env, weights=with_floor & (hi == 2), minlength=n) > 0
-        s.ground_contacts[:] = np.bincount(env, weights=with_floor & (hi == 3), minlength=n)
+        s.ground_contacts[:] = np.bincount(env, weights=with_floor & (hi >= 3), minlength=n)
+        s.fall_contacts[:] = np.bincount(env, weights=with_floor & (hi == 4), minlength=n)
         s.self_contacts[:] = np.bincount(env, weights=~with_floor & penetrating, minlength=n)
 
     # State -------------------------------------------------------------------------------------------
@@ -272,6 +283,7 @@ class BatchedSim:
             "foot_contact": self.state.foot_contact.copy(),
             "self_contacts": self.state.self_contacts.copy(),
             "ground_contacts": self.state.ground_contacts.copy(),
+            "fall_contacts": self.state.fall_contacts.copy(),
         }
 
     def restore(self, snap: dict[str, FloatArray]) -> None:
@@ -288,6 +300,9 @@ class BatchedSim:
         self.state.foot_contact[:] = snap["foot_contact"]
         self.state.self_contacts[:] = snap["self_contacts"]
         self.state.ground_contacts[:] = snap["ground_contacts"]
+        # Snapshots from before the field existed (older checkpoints) keep the refreshed count.
+        if "fall_contacts" in snap:
+            self.state.fall_contacts[:] = snap["fall_contacts"]
 
 
 def _copy_model(model: mujoco.MjModel) -> mujoco.MjModel:

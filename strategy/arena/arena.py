@@ -13,7 +13,7 @@ own root frame (12 values).
 
 **Bouts** start with both robots standing in the default pose, facing each other up to
 ``start_yaw_noise``, ``start_distance`` apart, at a random heading and place inside the ring. A bout ends
-when a robot goes down (a body other than the soles on the floor, or its pelvis under
+when a robot goes down (a body other than the feet on the floor, or its pelvis under
 :data:`DOWN_HEIGHT`) or leaves the ring (its pelvis farther than ``ring_radius`` from the centre): that
 robot loses, and if both do in the same step it is a draw; at ``bout_s`` it is a draw. Ended bouts are
 restarted at once, and :attr:`Arena.ended` lists them with their outcome.
@@ -21,6 +21,7 @@ restarted at once, and :attr:`Arena.ended` lists them with their outcome.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -37,6 +38,8 @@ from robostriker.skills.tracker.sim import SceneConfig
 from robostriker.skills.tracker.tracking import ActionConfig, pd_targets
 from robostriker.strategy.arena.scene import arena_model
 from robostriker.strategy.arena.sim import ArenaSim
+
+logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -215,7 +218,15 @@ class Arena:
         out = np.linalg.norm(s.qpos[:, :, :2], axis=-1) > self.cfg.ring_radius
         lost = down | out
         timeout = self.steps >= self.max_steps
-        done = lost.any(axis=1) | timeout
+        # A bout whose physics blew up has no winner: MuJoCo has already reset its data, so it ends as
+        # a draw (both lost, or neither, give outcome 0) and restarts.
+        if s.diverged.any():
+            logger.warning(
+                "arenas %s: the physics diverged (MuJoCo reset them); those bouts end as draws",
+                np.flatnonzero(s.diverged).tolist(),
+            )
+            lost[s.diverged] = False
+        done = lost.any(axis=1) | timeout | s.diverged
         ids = np.flatnonzero(done)
         # +1: blue lost alone; -1: red lost alone; 0: both, or neither at the time limit.
         outcome = lost[ids, 1].astype(np.int64) - lost[ids, 0].astype(np.int64)

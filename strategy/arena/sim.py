@@ -6,7 +6,7 @@ thread pool runs arenas in parallel). The arenas share one read-only ``MjModel``
 worker refreshes its arenas' kinematics and copies, per robot, what the observations, rewards and
 metrics read: configuration and velocity in the single-robot layout, the torso and fist poses and
 velocities, the contact forces between the two robots on each torso and fist, and whether a body other
-than the soles touches the floor.
+than the feet touches the floor.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from robostriker.mocap import rotations as rot
+from robostriker.retarget.robot import g1_constants as c
 from robostriker.skills.tracker.pool import ChunkPool
 from robostriker.skills.tracker.sim import DECIMATION
 from robostriker.strategy.arena.scene import PREFIXES, RobotSlices, robot_slices
@@ -36,8 +37,10 @@ class ArenaState:
         fist_pos_w, fist_vel_w: (N, 2, 2, 3) left and right hand origins and velocities.
         torso_force: (N, 2) contact force on each torso from the other robot [N].
         fist_force: (N, 2, 2) contact force on each fist from the other robot [N].
-        floor_contact: (N, 2) whether a body other than the soles touches the floor.
+        floor_contact: (N, 2) whether a body other than the feet touches the floor.
         torque: (N, 2, 29) each robot's actuator torques [N m], official joint order.
+        diverged: (N,) whether the arena's physics blew up in the last step (MuJoCo then resets its
+            data to the model's rest configuration, so the state no longer continues the bout).
     """
 
     qpos: FloatArray
@@ -50,6 +53,15 @@ class ArenaState:
     fist_force: FloatArray
     floor_contact: NDArray[np.bool_]
     torque: FloatArray
+    diverged: NDArray[np.bool_]
+
+
+#: MuJoCo's warnings for a simulation that blew up (it resets the data after each).
+_UNSTABLE = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
 
 
 class ArenaSim:
@@ -85,6 +97,7 @@ class ArenaSim:
             torso_force=np.zeros((n, 2)),
             fist_force=np.zeros((n, 2, 2)),
             floor_contact=np.zeros((n, 2), dtype=bool),
+            diverged=np.zeros(n, dtype=bool),
             torque=np.zeros((n, 2, 29)),
         )
         self._ctrl = np.zeros((n, model.nu))
@@ -104,7 +117,10 @@ class ArenaSim:
         self._body_role = body_role
         floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         self._geom_floor = np.arange(model.ngeom) == floor
-        self._geom_sole = np.array(["sole" in model.geom(g).name for g in range(model.ngeom)])
+        # Any geom of a foot (its sole spheres and its box) may touch the floor in a stance: a heel
+        # strike or a toe-off puts the box's edge down, and that is no fall.
+        foot = np.array([model.body(b).name.endswith(c.FOOT_BODIES) for b in range(model.nbody)])
+        self._geom_foot = foot[model.geom_bodyid]
         self._roots = [int(model.body_rootid[r.bodies[0]]) for r in self.robots]
         # Torso, left and right fist of each robot: (2, 3) body ids, and flat for one fancy index.
         self._tracked = np.stack([np.concatenate(([r.torso], r.fists)) for r in self.robots])
@@ -133,7 +149,10 @@ class ArenaSim:
         for i in chunk:
             d = self.datas[i]
             d.ctrl[:] = self._ctrl[i]
+            for w in _UNSTABLE:
+                d.warning[w].number = 0
             mujoco.mj_step(self.model, d, nstep)
+            self.state.diverged[i] = any(d.warning[w].number > 0 for w in _UNSTABLE)
             self._refresh(i)
         self._gather(chunk)
 
@@ -181,8 +200,8 @@ class ArenaSim:
         bodies = m.geom_bodyid[geoms]
         robot = self._body_robot[bodies]
         floor = self._geom_floor[geoms]
-        # A robot geom other than a sole on the floor: that robot is down.
-        down = floor[:, ::-1] & ~self._geom_sole[geoms] & (robot >= 0)
+        # A robot geom off the feet on the floor: that robot is down.
+        down = floor[:, ::-1] & ~self._geom_foot[geoms] & (robot >= 0)
         for k in range(2):
             s.floor_contact[i, k] = bool(np.any(down & (robot == k)))
         between = (robot[:, 0] >= 0) & (robot[:, 1] >= 0) & (robot[:, 0] != robot[:, 1])

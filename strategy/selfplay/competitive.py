@@ -61,7 +61,7 @@ def competitive_terms(
         torso_force: (N,) contact force on my torso from the opponent [N].
         ended: (N,) whether the bout ended at this step.
         my_pelvis_z, their_pelvis_z: (N,) pelvis heights [m].
-        my_floor, their_floor: (N,) whether a body other than the soles touches the floor.
+        my_floor, their_floor: (N,) whether a body other than the feet touches the floor.
     """
     dealt = me.fist_force.sum(axis=1)
     taken = opponent.fist_force.sum(axis=1)
