@@ -139,6 +139,24 @@ def test_falling_robot_terminates_and_the_clip_end_is_a_time_out(reference: Refe
         env.close()
 
 
+def test_an_environment_whose_physics_blows_up_ends_its_episode_as_a_failure(
+    reference: ReferenceMotion, caplog: pytest.LogCaptureFixture
+) -> None:
+    env = TrackingEnv(reference, TrackingEnvConfig(num_envs=2, threads=1, randomization=NO_DR))
+    try:
+        qvel = env.sim.state.qvel.copy()
+        qvel[1, 20] = 1e12  # a joint velocity MuJoCo refuses: it resets that environment's data
+        env.sim.set_state(np.arange(2), env.sim.state.qpos.copy(), qvel)
+        with caplog.at_level("WARNING"):
+            _, _, done, extras = env.step(torch.zeros(2, 29))
+        assert env.sim.state.diverged.tolist() == [False, True]
+        assert done.tolist() == [0, 1] and not bool(extras["time_outs"][1])
+        assert env.ended.env_ids.tolist() == [1] and not env.ended.success.any()
+        assert "diverged" in caplog.text
+    finally:
+        env.close()
+
+
 def test_adaptive_sampler_moves_starts_towards_failures() -> None:
     sampler = AdaptiveSampler(np.array([251, 101]), fps=50.0, cfg=AdaptiveSamplingConfig(ema=0.5))
     assert sampler.num_bins == 5 + 2

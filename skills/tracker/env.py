@@ -235,6 +235,14 @@ class TrackingEnv(VecEnv):
         self.last_terms = {**terms, **{f"penalty_{k}": v for k, v in pterms.items()}}
         self.last_errors = error_metrics(state, ref, ref_relative=relative, aligned=aligned)
         failed = terminations(state, ref, cfg.termination, body_names=c.BODY_NAMES)["any"]
+        # An environment whose physics blew up was reset by MuJoCo; its episode cannot go on.
+        diverged = self.sim.state.diverged
+        if diverged.any():
+            logger.warning(
+                "environments %s: the physics diverged; those episodes end as failures",
+                np.flatnonzero(diverged).tolist(),
+            )
+            failed = failed | diverged
         timed_out = (self.step_count >= self.max_episode_length) | self.reference.at_end(
             self.clip, self.frame
         )

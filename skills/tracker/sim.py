@@ -101,6 +101,8 @@ class SimState:
         ground_contacts: (N,) number of floor contacts by geoms other than the soles.
         fall_contacts: (N,) number of floor contacts by geoms off the feet (a fall; a foot's box on
             the floor, a heel strike or a toe-off, is not one).
+        diverged: (N,) whether the environment's physics blew up in the last step (MuJoCo then resets
+            its data to the model's rest configuration, so the state no longer continues the episode).
     """
 
     qpos: FloatArray
@@ -113,6 +115,15 @@ class SimState:
     self_contacts: FloatArray
     ground_contacts: FloatArray
     fall_contacts: FloatArray
+    diverged: NDArray[np.bool_]
+
+
+#: MuJoCo's warnings for a simulation that blew up (it resets the data after each).
+UNSTABLE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
 
 
 class BatchedSim:
@@ -148,6 +159,7 @@ class BatchedSim:
             self_contacts=np.zeros(num_envs),
             ground_contacts=np.zeros(num_envs),
             fall_contacts=np.zeros(num_envs),
+            diverged=np.zeros(num_envs, dtype=bool),
         )
         self._ctrl = np.zeros((num_envs, base.nu))
         self._cvel = np.zeros((num_envs, nb, 6))
@@ -196,7 +208,10 @@ class BatchedSim:
         for i in chunk:
             m, d = self.models[i], self.datas[i]
             d.ctrl[:] = self._ctrl[i]
+            for w in UNSTABLE_WARNINGS:
+                d.warning[w].number = 0
             mujoco.mj_step(m, d, nstep)
+            self.state.diverged[i] = any(d.warning[w].number > 0 for w in UNSTABLE_WARNINGS)
             self._refresh(i)
 
     def _refresh(self, i: int) -> None:

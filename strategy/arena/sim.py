@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from robostriker.mocap import rotations as rot
 from robostriker.retarget.robot import g1_constants as c
 from robostriker.skills.tracker.pool import ChunkPool
-from robostriker.skills.tracker.sim import DECIMATION
+from robostriker.skills.tracker.sim import DECIMATION, UNSTABLE_WARNINGS
 from robostriker.strategy.arena.scene import PREFIXES, RobotSlices, robot_slices
 
 FloatArray = NDArray[np.float64]
@@ -54,14 +54,6 @@ class ArenaState:
     floor_contact: NDArray[np.bool_]
     torque: FloatArray
     diverged: NDArray[np.bool_]
-
-
-#: MuJoCo's warnings for a simulation that blew up (it resets the data after each).
-_UNSTABLE = (
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQACC,
-)
 
 
 class ArenaSim:
@@ -149,10 +141,10 @@ class ArenaSim:
         for i in chunk:
             d = self.datas[i]
             d.ctrl[:] = self._ctrl[i]
-            for w in _UNSTABLE:
+            for w in UNSTABLE_WARNINGS:
                 d.warning[w].number = 0
             mujoco.mj_step(self.model, d, nstep)
-            self.state.diverged[i] = any(d.warning[w].number > 0 for w in _UNSTABLE)
+            self.state.diverged[i] = any(d.warning[w].number > 0 for w in UNSTABLE_WARNINGS)
             self._refresh(i)
         self._gather(chunk)
 
