@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
@@ -369,3 +370,17 @@ def test_release_codes_cover_every_frame_and_plot_as_a_picture(
     assert (tmp_path / "latents.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["plot", "latents", str(run), "-o", str(tmp_path / "latents.jpg")]) == 2
     assert "expected a .png" in capsys.readouterr().err
+
+
+def test_equal_codes_land_on_one_point_of_the_t_sne_picture() -> None:
+    from robostriker.skills.latent.latents import embed_codes
+
+    rng = np.random.default_rng(0)
+    moving = rng.normal(size=(40, 8))
+    held = np.tile(rng.normal(size=8), (60, 1))  # a held pose: 60 equal codes
+    xy = embed_codes(np.concatenate([moving, held]), seed=0)
+    assert xy.shape == (100, 2) and np.isfinite(xy).all()
+    np.testing.assert_array_equal(xy[40:], np.tile(xy[40], (60, 1)))
+    assert len({tuple(p) for p in xy[:40]}) == 40
+    with pytest.raises(ValueError, match="at least 5 distinct codes, got 1"):
+        embed_codes(held)

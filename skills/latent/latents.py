@@ -88,6 +88,31 @@ def release_codes(run_dir: str | os.PathLike[str], *, checkpoint: str | None = N
     return ReleaseCodes(np.concatenate(codes), np.concatenate(clips), tuple(reference.names), tags)
 
 
+def embed_codes(codes: np.ndarray, *, perplexity: float = 30.0, seed: int = 0) -> np.ndarray:
+    """(M, 2) scikit-learn's t-SNE of (M, d) codes (cosine distances), equal codes on one point.
+
+    A clip that holds one pose (a stand) gives hundreds of equal codes; t-SNE cannot meet its perplexity
+    among exact duplicates and scatters them over the picture, so the distinct codes are embedded and
+    every copy is drawn where its original lands.
+
+    Raises:
+        ValueError: Fewer than 5 distinct codes.
+    """
+    from sklearn.manifold import TSNE
+
+    distinct, inverse = np.unique(np.round(codes, 6), axis=0, return_inverse=True)
+    if distinct.shape[0] < 5:
+        raise ValueError(f"codes: t-SNE needs at least 5 distinct codes, got {distinct.shape[0]}")
+    embedded = TSNE(
+        n_components=2,
+        perplexity=min(perplexity, (distinct.shape[0] - 1) / 3),
+        metric="cosine",
+        init="pca",
+        random_state=seed,
+    ).fit_transform(distinct)
+    return embedded[inverse.reshape(-1)]
+
+
 def plot_latents(
     run_dir: str | os.PathLike[str],
     out: str | os.PathLike[str],
@@ -114,7 +139,6 @@ def plot_latents(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from sklearn.manifold import TSNE
 
     out = Path(out)
     if out.suffix != ".png":
@@ -125,23 +149,29 @@ def plot_latents(
         raise InputError(f"the release has {m} frames; t-SNE needs at least 5", path=Path(run_dir))
     rng = np.random.default_rng(seed)
     keep = np.sort(rng.choice(m, size=max_points, replace=False)) if m > max_points else np.arange(m)
-    embedding = TSNE(
-        n_components=2,
-        perplexity=min(perplexity, (keep.size - 1) / 3),
-        metric="cosine",
-        init="pca",
-        random_state=seed,
-    ).fit_transform(rc.codes[keep])
+    try:
+        embedding = embed_codes(rc.codes[keep], perplexity=perplexity, seed=seed)
+    except ValueError as exc:
+        raise InputError(str(exc), path=Path(run_dir)) from None
+    # A marker's area grows with the codes drawn on it, so a held pose stays visible as one point.
+    _, where, copies = np.unique(embedding, axis=0, return_inverse=True, return_counts=True)
+    size = 4.0 * np.sqrt(copies[where.reshape(-1)])
     tag_of_point = np.asarray(rc.tags)[rc.clip[keep]]
     fig, ax = plt.subplots(figsize=(6.4, 5.6), constrained_layout=True)
     for tag in sorted(set(rc.tags)):
         sel = tag_of_point == tag
         clips = sorted({rc.names[i] for i in np.unique(rc.clip[keep][sel])})
-        ax.scatter(embedding[sel, 0], embedding[sel, 1], s=4, alpha=0.6, label=f"{tag} ({', '.join(clips)})")
+        ax.scatter(
+            embedding[sel, 0], embedding[sel, 1], s=size[sel], alpha=0.6, label=f"{tag} ({', '.join(clips)})"
+        )
     ax.set_xticks([])
     ax.set_yticks([])
-    ax.set_title(f"{Path(run_dir).name}: t-SNE of {keep.size} codes, d = {rc.codes.shape[1]}")
-    ax.legend(loc="best", fontsize=8, markerscale=3)
+    ax.set_title(
+        f"{Path(run_dir).name}: t-SNE of {keep.size} codes ({copies.size} distinct), d = {rc.codes.shape[1]}"
+    )
+    legend = ax.legend(loc="best", fontsize=8)
+    for handle in legend.legend_handles:
+        handle.set_sizes([24.0])  # type: ignore[union-attr]
     with atomic_path(out, keep_suffix=True) as tmp:
         fig.savefig(tmp, dpi=120)
     plt.close(fig)
