@@ -164,6 +164,38 @@ def test_a_skills_folder_of_another_robot_or_latent_size_is_a_one_line_error(
         assert not (tmp_path / "run" / "config.json").exists()
 
 
+def test_the_residual_turns_the_unit_prior_code_whatever_the_priors_length(skills: Path) -> None:
+    from robostriker.skills.latent.export import load_skills
+    from robostriker.skills.latent.model import normalise
+    from robostriker.strategy.warmup.env import residual_code
+    from robostriker.strategy.warmup.train import build
+
+    model, _ = load_skills(skills)
+    proprio = torch.randn(6, model.proprio_dim)
+    unit = normalise(model.prior_dist(proprio).mode())
+    # No residual plays the prior's own direction.
+    torch.testing.assert_close(residual_code(model, proprio, torch.zeros(6, model.cfg.latent_dim)), unit)
+    # A residual of norm 1 orthogonal to it turns the code by 45 degrees.
+    d = torch.randn(6, model.cfg.latent_dim)
+    d = normalise(d - (d * unit).sum(-1, keepdim=True) * unit)
+    z = residual_code(model, proprio, d)
+    torch.testing.assert_close((z * unit).sum(-1), torch.full((6,), math.cos(math.pi / 4)))
+    # The latent policy starts from the small residual noise, the 29-DoF baseline from PPO's own.
+    cfg = small(skills)
+    assert cfg.policy_ppo().init_noise_std == cfg.latent_noise_std == 0.05
+    joint = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, joint_space=True))
+    assert joint.policy_ppo().init_noise_std == cfg.ppo.init_noise_std
+    t = build(cfg)
+    try:
+        params = dict(t.alg.get_policy().named_parameters())
+        std = next(v for k, v in params.items() if k.endswith("std_param")).detach()
+        if next(k for k in params if k.endswith("std_param")).endswith("log_std_param"):
+            std = std.exp()
+        torch.testing.assert_close(std, torch.full_like(std, 0.05))
+    finally:
+        t.env.close()
+
+
 def test_the_29_dof_baseline_acts_on_joints(skills: Path, tmp_path: Path) -> None:
     from robostriker.strategy.warmup.train import build
 

@@ -22,11 +22,12 @@ from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
 from robostriker.mocap.errors import InputError
-from robostriker.skills.latent.model import LatentSkillModel, normalise
+from robostriker.skills.latent.model import LatentSkillModel
 from robostriker.skills.ppo_config import PPOConfig, runner_dict
 from robostriker.skills.runlog import resolve_checkpoint
 from robostriker.strategy.arena.arena import GOAL_DIM, PROPRIO_DIM
 from robostriker.strategy.selfplay.nfsp import MeanAverage, MixtureAverage, make_average
+from robostriker.strategy.warmup.env import residual_code
 from robostriker.strategy.warmup.train import CHECKPOINT_FORMAT, WarmupConfig, check_skills, read_config
 
 
@@ -61,7 +62,7 @@ class Entrant:
         if self.skills is None:
             return out.double().numpy()
         proprio = x[:, GOAL_DIM:]
-        z = normalise(out.float() + self.skills.prior_dist(proprio).mode())
+        z = residual_code(self.skills, proprio, out)
         return self.skills.decode(proprio, z).double().numpy()
 
 

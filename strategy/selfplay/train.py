@@ -42,7 +42,7 @@ from robostriker.mocap.atomic import atomic_path
 from robostriker.mocap.errors import InputError
 from robostriker.skills import configio
 from robostriker.skills.curves import Panel, plot_learning_curve
-from robostriker.skills.latent.model import LatentSkillModel, normalise
+from robostriker.skills.latent.model import LatentSkillModel
 from robostriker.skills.ppo_config import restore_ppo, runner_dict
 from robostriker.skills.runlog import (
     begin_run,
@@ -64,6 +64,7 @@ from robostriker.strategy.selfplay.nfsp import (
     make_average,
 )
 from robostriker.strategy.warmup.amp import AmpDiscriminator
+from robostriker.strategy.warmup.env import residual_code
 from robostriker.strategy.warmup.train import CHECKPOINT_FORMAT as WARMUP_FORMAT
 from robostriker.strategy.warmup.train import WarmupConfig, check_skills, real_transitions
 from robostriker.strategy.warmup.train import read_config as read_warmup_config
@@ -285,7 +286,7 @@ def _policy_opponent(t: SelfPlayTrainer, actor: torch.nn.Module) -> OpponentPoli
             out = actor(TensorDict({"actor": x, "critic": x}, batch_size=[x.shape[0]]))
             if t.skills is None:
                 return out.double().numpy()
-            z = normalise(out.float() + t.skills.prior_dist(x[:, GOAL_DIM:]).mode())
+            z = residual_code(t.skills, x[:, GOAL_DIM:], out)
         return _to_joint(t, obs, z)
 
     return act

@@ -2,7 +2,8 @@
 
 The learner acts through the frozen Stage II model with a **residual** over its prior: the policy's
 action ``dz`` (``latent_dim`` values) gives the code ``z = normalise(dz + z_p)``, ``z_p`` the prior's mode
-at the robot's proprioception, and the decoder turns ``z`` into joint targets. (``joint_space=True`` is
+at the robot's proprioception, normalised (:func:`residual_code`), and the decoder turns ``z`` into joint
+targets. (``joint_space=True`` is
 the 29-DoF baseline: the action is the joint action itself.) The opponent is welded standing at the
 centre of the ring (:func:`~robostriker.strategy.arena.scene.arena_spec`) and registers every contact.
 
@@ -47,6 +48,19 @@ class WarmupEnvConfig:
     joint_space: bool = False
 
 
+def residual_code(skills: LatentSkillModel, proprio: torch.Tensor, dz: torch.Tensor) -> torch.Tensor:
+    """(N, d) the code a residual ``dz`` plays: ``normalise(dz + normalise(z_p))``, ``z_p`` the prior's
+    mode at ``proprio``.
+
+    The prior's mode is put on the unit sphere first because its length means nothing to the decoder
+    and is whatever the Gaussian prior learnt (about 10 in the Stage II benchmark's student): added to
+    the raw mode, the same ``dz`` would turn the code by an angle that depends on that length, and the
+    skills the policy must reach (60-100 degrees from standing there) would need residuals ten times
+    larger. On the sphere a residual of norm 1 turns the code by 45 degrees whatever the model.
+    """
+    return normalise(dz.float() + normalise(skills.prior_dist(proprio).mode()))
+
+
 def decode_actions(
     skills: LatentSkillModel | None, proprio: torch.Tensor, actions: torch.Tensor, *, joint_space: bool
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -59,7 +73,7 @@ def decode_actions(
     if skills is None:
         raise ValueError("skills: expected a Stage II model for latent actions, got None")
     with torch.inference_mode():
-        z = normalise(actions.detach().float() + skills.prior_dist(proprio).mode())
+        z = residual_code(skills, proprio, actions.detach())
         return skills.decode(proprio, z).double().numpy(), z.numpy()
 
 

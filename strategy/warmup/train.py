@@ -70,7 +70,10 @@ class WarmupConfig:
         seed: Seed of everything random in the run.
         torch_threads: Threads of the network evaluations and updates.
         env: The environment (``env.arena.num_arenas`` environments).
-        ppo: PPO's settings.
+        ppo: PPO's settings (its ``init_noise_std`` is the 29-DoF baseline's; see ``latent_noise_std``).
+        latent_noise_std: Initial standard deviation of the latent policy's residual ``dz`` per dimension:
+            0.05 over 32 dimensions turns the unit prior code by about 16 degrees, about what the
+            prior's own spread does (the decoder keeps the robot up under it).
         amp: The discriminator.
         style_only_iterations: Iterations of style reward only at the start.
         phase_in_iterations: Iterations over which the task is then phased in.
@@ -86,6 +89,7 @@ class WarmupConfig:
     torch_threads: int = 1
     env: WarmupEnvConfig = field(default_factory=WarmupEnvConfig)
     ppo: PPOConfig = field(default_factory=lambda: PPOConfig(hidden_dims=(256, 128, 64), init_noise_std=0.5))
+    latent_noise_std: float = 0.05
     amp: AmpConfig = field(default_factory=AmpConfig)
     style_only_iterations: int = 50
     phase_in_iterations: int = 150
@@ -101,6 +105,8 @@ class WarmupConfig:
                 "style_only_iterations, phase_in_iterations: expected non-negative counts, got "
                 f"{self.style_only_iterations}, {self.phase_in_iterations}"
             )
+        if not self.latent_noise_std > 0:
+            raise ValueError(f"latent_noise_std: expected a positive deviation, got {self.latent_noise_std}")
 
     def task_share(self, iteration: int) -> float:
         """``lambda`` at an iteration (from 1): 0 during the style-only start, then a linear ramp to 1."""
@@ -108,6 +114,12 @@ class WarmupConfig:
         if k <= 0:
             return 0.0
         return 1.0 if self.phase_in_iterations == 0 else min(1.0, k / self.phase_in_iterations)
+
+    def policy_ppo(self) -> PPOConfig:
+        """PPO's settings for this run's policy: the latent policy starts from ``latent_noise_std``."""
+        if self.env.joint_space:
+            return self.ppo
+        return dataclasses.replace(self.ppo, init_noise_std=self.latent_noise_std)
 
 
 METRIC_COLUMNS = (
@@ -196,7 +208,7 @@ def build(cfg: WarmupConfig) -> Trainer:
     env = WarmupEnv(None if env_cfg.joint_space else skills, disc, env_cfg)
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        alg = PPO.construct_algorithm(env.get_observations(), env, runner_dict(cfg.ppo), "cpu")
+        alg = PPO.construct_algorithm(env.get_observations(), env, runner_dict(cfg.policy_ppo()), "cpu")
     logger.debug("%s", out.getvalue())
     disc_optimizer = torch.optim.Adam(disc.parameters(), lr=cfg.amp.learning_rate)
     return Trainer(cfg, env, alg, disc, disc_optimizer, real, torch.Generator().manual_seed(cfg.seed + 2))
@@ -266,7 +278,7 @@ def warmup(
                 k: meta.get(k) for k in ("latent_dim", "latent_kind", "library_release", "checkpoint")
             },
             "observations": {"actor": [["goal", 12], *[list(p) for p in PROPRIO_TERMS]]},
-            "rsl_rl": runner_dict(resolved.ppo),
+            "rsl_rl": runner_dict(resolved.policy_ppo()),
         }
 
     start, columns = begin_run(
