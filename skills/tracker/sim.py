@@ -126,6 +126,15 @@ UNSTABLE_WARNINGS = (
 )
 
 
+def step_checked(model: mujoco.MjModel, data: mujoco.MjData, nstep: int) -> bool:
+    """``mj_step`` ``nstep`` times; returns whether the physics blew up on the way (MuJoCo warns and
+    resets ``data`` to the model's rest configuration)."""
+    for w in UNSTABLE_WARNINGS:
+        data.warning[w].number = 0
+    mujoco.mj_step(model, data, nstep)
+    return any(data.warning[w].number > 0 for w in UNSTABLE_WARNINGS)
+
+
 class BatchedSim:
     """N independent G1 simulations stepped together.
 
@@ -208,10 +217,7 @@ class BatchedSim:
         for i in chunk:
             m, d = self.models[i], self.datas[i]
             d.ctrl[:] = self._ctrl[i]
-            for w in UNSTABLE_WARNINGS:
-                d.warning[w].number = 0
-            mujoco.mj_step(m, d, nstep)
-            self.state.diverged[i] = any(d.warning[w].number > 0 for w in UNSTABLE_WARNINGS)
+            self.state.diverged[i] = step_checked(m, d, nstep)
             self._refresh(i)
 
     def _refresh(self, i: int) -> None:

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from robostriker.mocap import rotations as rot
 from robostriker.retarget.robot import g1_constants as c
 from robostriker.skills.tracker.pool import ChunkPool
-from robostriker.skills.tracker.sim import DECIMATION, UNSTABLE_WARNINGS
+from robostriker.skills.tracker.sim import DECIMATION, step_checked
 from robostriker.strategy.arena.scene import PREFIXES, RobotSlices, robot_slices
 
 FloatArray = NDArray[np.float64]
@@ -141,10 +141,7 @@ class ArenaSim:
         for i in chunk:
             d = self.datas[i]
             d.ctrl[:] = self._ctrl[i]
-            for w in UNSTABLE_WARNINGS:
-                d.warning[w].number = 0
-            mujoco.mj_step(self.model, d, nstep)
-            self.state.diverged[i] = any(d.warning[w].number > 0 for w in UNSTABLE_WARNINGS)
+            self.state.diverged[i] = step_checked(self.model, d, nstep)
             self._refresh(i)
         self._gather(chunk)
 

@@ -3,9 +3,9 @@
 The learner acts through the frozen Stage II model with a **residual** over its prior: the policy's
 action ``dz`` (``latent_dim`` values) gives the code ``z = normalise(dz + z_p)``, ``z_p`` the prior's mode
 at the robot's proprioception, normalised (:func:`residual_code`), and the decoder turns ``z`` into joint
-targets. (``joint_space=True`` is
-the 29-DoF baseline: the action is the joint action itself.) The opponent is welded standing at the
-centre of the ring (:func:`~robostriker.strategy.arena.scene.arena_spec`) and registers every contact.
+targets. (``joint_space=True`` is the 29-DoF baseline: the action is the joint action itself.) The
+opponent is welded standing at the centre of the ring (:func:`~robostriker.strategy.arena.scene.arena_spec`)
+and registers every contact.
 
 Observations: the goal observation ``s_goal`` (12) then the proprioception (93), for the actor and the
 critic alike. Reward per step: ``lambda (w_task r_task + w_style r_style) + (1 - lambda) r_style``, times
