@@ -2,7 +2,8 @@
 baseline), self-play with every method, and the cross-play tournament, from one Stage II export.
 Every step is a plain ``robostriker`` command, printed before it runs, pinned to two cores under a
 wall-time budget, and each long step continues where it stopped (``--resume``), so that the benchmark
-can be spread over several sittings.
+can be spread over several sittings. ``--minutes`` is each run's whole budget: a resumed run trains
+only for what its ``metrics.csv`` says is left.
 
 1. ``warmup``: ``train warmup SKILLS`` for ``--minutes`` of wall time each, the latent policy
    (``OUT/warmup/latent``) and the 29-DoF baseline (``OUT/warmup/joint``, ``--joint-space``);
@@ -26,6 +27,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import shlex
 import shutil
@@ -38,6 +40,19 @@ ALGOS = ["ls-nfsp", "naive-sp", "fictitious-sp", "ls-nfsp-no-amp", "ppo-only", "
 #: Issue 16's goals for the latent warm-up policy: (figure, lowest value).
 WARMUP_GOALS = {"hit_efficiency": 0.21, "engagement_rate": 0.45, "bos": 0.9, "no_fall": 0.9}
 TRAIN_FLAGS = ["--envs", "64", "--save-every", "25", "--seed", "0", "--iterations", "100000"]
+#: The warm-up recipe both policies share: every training bout starts in a frame of the skills'
+#: release, within reach at first (0.5-0.9 m), the range moving out to the evaluation's 1.0-2.5 m over
+#: 8000 iterations, against a free opponent balanced by the skills' prior. From standing starts at the
+#: evaluation's distances no variant tried learnt more than to stand and face, and against the welded
+#: opponent the curriculum's policy learnt to lean on it (README, "Warm-up status").
+CURRICULUM = [
+    *("--reference-start-share", "1", "--opponent", "prior"),
+    *("--near-start", "0.5", "0.9", "--near-start-iterations", "8000"),
+]
+WARMUP_FLAGS = {
+    "latent": [*CURRICULUM, "--latent-noise-std", "0.2"],
+    "joint": [*CURRICULUM, "--joint-space"],
+}
 
 
 def run(cmd: list[str], *, check: bool = True, prefix: list[str] | None = None) -> int:
@@ -50,20 +65,42 @@ def budget(minutes: float) -> list[str]:
     return ["timeout", "-s", "TERM", f"{minutes}m", "taskset", "-c", "0,1"]
 
 
+def spent_minutes(run_dir: Path) -> float:
+    """Training wall time a run has used so far [min]: the sum of ``metrics.csv``'s ``iteration_s``.
+
+    A resumed run truncates its metrics to the checkpoint it resumes from, so the sum counts the
+    iterations the policy kept, not those a stop threw away.
+    """
+    path = run_dir / "metrics.csv"
+    if not path.is_file():
+        return 0.0
+    with path.open() as f:
+        return sum(float(row["iteration_s"]) for row in csv.DictReader(f)) / 60.0
+
+
 def train(kind: str, source: Path, run_dir: Path, minutes: float, extra: list[str]) -> None:
-    """Start ``train KIND SOURCE -o RUN_DIR`` or resume it; a run stopped by its budget is not an error."""
+    """Start ``train KIND SOURCE -o RUN_DIR`` or resume it for what is left of its ``minutes``.
+
+    The budget is the run's, not the sitting's: a resumed run gets ``minutes`` less the time it has
+    trained already, so that stopping and resuming never buys more than the benchmark allows. A run
+    stopped by its budget is not an error.
+    """
+    left = minutes - spent_minutes(run_dir)
+    if left <= 0.5:
+        print(f"{run_dir}: its {minutes:g} min are spent", flush=True)
+        return
     if (run_dir / "config.json").exists():
         cmd = [*RS, "train", kind, "--resume", str(run_dir)]
     else:
         cmd = [*RS, "train", kind, str(source), "-o", str(run_dir), *TRAIN_FLAGS, *extra]
-    run(cmd, check=False, prefix=budget(minutes))
+    run(cmd, check=False, prefix=budget(round(left, 1)))
 
 
 def warmup(skills: Path, out: Path, minutes: float, policies: list[str]) -> None:
     if not (skills / "skills.json").is_file():
         sys.exit(f"error: --skills: {skills} is not a `robostriker export skills` folder")
     for name in policies:
-        train("warmup", skills, out / "warmup" / name, minutes, [] if name == "latent" else ["--joint-space"])
+        train("warmup", skills, out / "warmup" / name, minutes, WARMUP_FLAGS[name])
 
 
 def evaluate(out: Path, bouts: int) -> int:

@@ -14,7 +14,7 @@ import tyro
 
 @dataclass(frozen=True)
 class TrainWarmup:
-    """Train the warm-up: a residual latent policy that approaches and strikes a held standing opponent,
+    """Train the warm-up: a residual latent policy that approaches and strikes a standing opponent,
     with an adversarial motion prior keeping its style; writes RUN/."""
 
     skills: tyro.conf.Positional[Path | None] = None
@@ -41,6 +41,8 @@ class TrainWarmup:
     """Share of training episodes that start mid-motion in release states (default 0.5)."""
     latent_noise_std: float | None = None
     """Initial standard deviation of the latent residual per dimension (default 0.05)."""
+    opponent: Literal["held", "prior"] = "held"
+    """How the standing opponent stands: welded at the pelvis, or free and balanced by the skills' prior."""
     near_start: tuple[float, float] | None = None
     """A curriculum: training bouts start within this range [m] at first, moving to --start-distance."""
     near_start_iterations: int = 0
@@ -75,7 +77,11 @@ class TrainWarmup:
             else self.reference_start_share
         )
         env = dataclasses.replace(
-            base.env, arena=arena, joint_space=self.joint_space, reference_start_share=share
+            base.env,
+            arena=arena,
+            joint_space=self.joint_space,
+            reference_start_share=share,
+            opponent=self.opponent,
         )
         cfg = dataclasses.replace(
             base,
@@ -112,7 +118,7 @@ def _progress() -> Callable[[dict[str, object]], None]:
 
 @dataclass(frozen=True)
 class EvalWarmup:
-    """Evaluate a warm-up run: bouts against the held standing opponent, scored with the boxing metrics."""
+    """Evaluate a warm-up run: bouts against the run's standing opponent, scored with the boxing metrics."""
 
     run_dir: tyro.conf.Positional[Path]
     """Warm-up run folder."""
@@ -154,7 +160,7 @@ class EvalWarmup:
 
 @dataclass(frozen=True)
 class Bout:
-    """Play one bout and render it to an MP4: a warm-up run against the held standing opponent, or two
+    """Play one bout and render it to an MP4: a warm-up run against its standing opponent, or two
     Stage III runs against each other (the first in the red corner)."""
 
     runs: tyro.conf.Positional[tuple[Path, ...]]

@@ -251,6 +251,42 @@ def test_the_residual_turns_the_unit_prior_code_whatever_the_priors_length(skill
         t.env.close()
 
 
+@pytest.mark.parametrize("joint_space", [False, True])
+def test_a_free_opponent_balances_with_the_prior_and_its_fall_is_a_time_out(
+    skills: Path, joint_space: bool
+) -> None:
+    from robostriker.skills.latent.model import normalise
+    from robostriker.strategy.arena.arena import ArenaConfig
+    from robostriker.strategy.warmup.env import WarmupEnvConfig
+    from robostriker.strategy.warmup.train import build
+
+    arena = ArenaConfig(num_arenas=4, threads=1, start_distance=(1.0, 2.0))
+    env_cfg = WarmupEnvConfig(arena=arena, opponent="prior", joint_space=joint_space)
+    t = build(small(skills, env=env_cfg))
+    env = t.env
+    try:
+        # No weld holds it: the scene has no equality constraint, and the opponent may stand anywhere.
+        assert env.arena.sim.model.neq == 0 and not env.arena.hold_blue
+        model = env.opponent_skills
+        assert model is not None
+        proprio = torch.from_numpy(env.arena.proprio()[:, 1])
+        with torch.inference_mode():
+            expected = model.decode(proprio, normalise(model.prior_dist(proprio).mode())).double().numpy()
+        env.step(torch.zeros(4, env.num_actions))
+        np.testing.assert_allclose(env.arena.action[:, 1], expected, atol=1e-6)
+        # The opponent on the floor ends the bout, as a time-out: the learner neither lost nor won.
+        qpos = env.arena.sim.state.qpos.copy()
+        qpos[0, 1, 2] = 0.2
+        qpos[0, 1, 3:7] = [math.cos(math.pi / 4), 0.0, -math.sin(math.pi / 4), 0.0]
+        env.arena.sim.set_state(np.arange(4), qpos, env.arena.sim.state.qvel.copy())
+        _, _, dones, extras = env.step(torch.zeros(4, env.num_actions))
+        assert dones[0] == 1 and extras["time_outs"][0] and env.last_ended.down[0, 1]
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match=r"opponent: expected one of held, prior, got 'loose'"):
+        WarmupEnvConfig(opponent="loose")
+
+
 def test_the_29_dof_baseline_acts_on_joints(skills: Path, tmp_path: Path) -> None:
     from robostriker.strategy.warmup.train import build
 
@@ -271,9 +307,10 @@ def test_train_warmup_takes_the_start_and_noise_settings_and_rejects_bad_ones(
 
     common = [str(skills), "--iterations", "1", "--envs", "2", "--threads", "1"]
     args = ["--start-distance", "0.8", "1.2", "--reference-start-share", "1", "--latent-noise-std", "0.1"]
-    near = ["--near-start", "0.5", "0.6", "--near-start-iterations", "10"]
+    near = ["--near-start", "0.5", "0.6", "--near-start-iterations", "10", "--opponent", "prior"]
     assert main(["train", "warmup", *common, "-o", str(tmp_path / "run"), *args, *near]) == 0
     cfg = read_config(tmp_path / "run")
+    assert cfg.env.opponent == "prior"
     assert cfg.env.arena.start_distance == (0.8, 1.2) and cfg.env.reference_start_share == 1.0
     assert cfg.latent_noise_std == 0.1 and cfg.policy_ppo().init_noise_std == 0.1
     assert cfg.near_start == (0.5, 0.6) and cfg.near_start_iterations == 10

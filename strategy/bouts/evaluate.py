@@ -1,4 +1,4 @@
-"""Evaluation of a warm-up run (``robostriker eval warmup``): bouts against the held standing opponent,
+"""Evaluation of a warm-up run (``robostriker eval warmup``): bouts against the run's standing opponent,
 scored with the boxing metrics of :mod:`~robostriker.strategy.metrics`.
 
 Every arena plays one bout with the policy's mean action, from the run's own start distances and headings

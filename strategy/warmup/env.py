@@ -1,12 +1,16 @@
-"""The warm-up environment: the red G1 learns to approach and strike the held blue one, as an rsl-rl VecEnv.
+"""The warm-up environment: the red G1 learns to approach and strike the standing blue one (rsl-rl VecEnv).
 
 The learner acts through the frozen Stage II model with a **residual** over its prior: the policy's
 action ``dz`` (``latent_dim`` values) gives the code ``z = normalise(dz + z_p)``, ``z_p`` the prior's mode
 at the robot's proprioception, normalised (:func:`residual_code`), and the decoder turns ``z`` into joint
 targets. (``joint_space=True`` is the 29-DoF baseline: the action is the joint action itself.) The
-opponent is welded standing at the centre of the ring (:func:`~robostriker.strategy.arena.scene.arena_spec`)
-and registers every contact. A share of the episodes starts the learner mid-motion, in a state of the
-skills' library release (:mod:`~.starts`, ``reference_start_share``).
+opponent stands still and registers every contact: either welded standing at the centre of the ring
+(``opponent="held"``, :func:`~robostriker.strategy.arena.scene.arena_spec`) or free and balancing on its
+own with the Stage II prior's standing skill (``opponent="prior"``: each step it plays the prior's mode at
+its own proprioception, decoded). A welded opponent is a wall the learner can lean on; a free one falls
+when shoved, and its fall ends the bout as a time-out (neither a loss nor a win for the learner). A share
+of the episodes starts the learner mid-motion, in a state of the skills' library release (:mod:`~.starts`,
+``reference_start_share``).
 
 Observations: the goal observation ``s_goal`` (12) then the proprioception (93), for the actor and the
 critic alike. Reward per step: ``lambda (w_task r_task + w_style r_style) + (1 - lambda) r_style``, times
@@ -34,6 +38,9 @@ from robostriker.strategy.warmup.amp import AmpDiscriminator, amp_observation
 from robostriker.strategy.warmup.rewards import StrikeState, TaskRewardConfig, task_reward
 from robostriker.strategy.warmup.starts import reference_starts
 
+#: The warm-up opponent's ways of standing (:attr:`WarmupEnvConfig.opponent`).
+OPPONENTS = ("held", "prior")
+
 
 @dataclass(frozen=True)
 class WarmupEnvConfig:
@@ -44,6 +51,8 @@ class WarmupEnvConfig:
     joint_space: The 29-DoF baseline: act on joint actions instead of latent residuals.
     reference_start_share: Share of episodes whose learner starts in a random state of the skills'
         library release instead of standing (:mod:`~.starts`; evaluation bouts always start standing).
+    opponent: How the opponent stands: ``"held"`` (welded at the pelvis) or ``"prior"`` (free, balanced
+        by the Stage II prior's mode; see the module docstring).
     """
 
     arena: ArenaConfig = field(default_factory=lambda: ArenaConfig(bout_s=10.0, start_distance=(1.0, 2.5)))
@@ -52,8 +61,11 @@ class WarmupEnvConfig:
     style_weight: float = 0.2
     joint_space: bool = False
     reference_start_share: float = 0.5
+    opponent: str = "held"
 
     def __post_init__(self) -> None:
+        if self.opponent not in OPPONENTS:
+            raise ValueError(f"opponent: expected one of {', '.join(OPPONENTS)}, got {self.opponent!r}")
         if not 0.0 <= self.reference_start_share <= 1.0:
             raise ValueError(
                 f"reference_start_share: expected a share in [0, 1], got {self.reference_start_share}"
@@ -221,7 +233,7 @@ class LearnerEnv(VecEnv):
 
 
 class WarmupEnv(LearnerEnv):
-    """N arenas, the red robot learning against the held blue one (see the module docstring).
+    """N arenas, the red robot learning against the standing blue one (see the module docstring).
 
     Args:
         skills: The Stage II model (its decoder and prior; needed unless ``cfg.joint_space``).
@@ -229,6 +241,8 @@ class WarmupEnv(LearnerEnv):
         cfg: The environment.
         reference: The release whose states start ``cfg.reference_start_share`` of the episodes; without
             one every episode starts standing.
+        opponent_skills: The Stage II model whose prior balances a free opponent (``cfg.opponent ==
+            "prior"``; default ``skills``, which the 29-DoF baseline does not have).
     """
 
     def __init__(
@@ -238,9 +252,13 @@ class WarmupEnv(LearnerEnv):
         cfg: WarmupEnvConfig = WarmupEnvConfig(),
         *,
         reference: ReferenceMotion | None = None,
+        opponent_skills: LatentSkillModel | None = None,
     ) -> None:
         self.env_cfg = cfg
         self.reference = reference
+        self.opponent_skills = opponent_skills if opponent_skills is not None else skills
+        if cfg.opponent == "prior" and self.opponent_skills is None:
+            raise ValueError('opponent_skills: expected a Stage II model for opponent="prior", got None')
         self.last_distance = np.zeros(cfg.arena.num_arenas)
         self.cfg = asdict(cfg)
         super().__init__(
@@ -248,9 +266,16 @@ class WarmupEnv(LearnerEnv):
             discriminator,
             arena=cfg.arena,
             joint_space=cfg.joint_space,
-            hold_blue=True,
+            hold_blue=cfg.opponent == "held",
             task_share=0.0,
         )
+
+    def _opponent_joints(self) -> np.ndarray:
+        """(N, 29) a free opponent's joint actions: the prior's mode at its proprioception, decoded."""
+        proprio = torch.from_numpy(self.arena.proprio()[:, 1])
+        still = torch.zeros(self.num_envs, self.opponent_skills.cfg.latent_dim)  # type: ignore[union-attr]
+        joint, _ = decode_actions(self.opponent_skills, proprio, still, joint_space=False)
+        return joint
 
     def _on_reset(self, arenas: np.ndarray) -> None:
         """Start a share of the restarted learners in release states (:mod:`~.starts`)."""
@@ -269,6 +294,8 @@ class WarmupEnv(LearnerEnv):
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
         joint, _ = self._learner_joints(actions)
+        if self.env_cfg.opponent == "prior":
+            joint[:, 1] = self._opponent_joints()
         ended = self.arena.step(joint)
         self.last_ended = ended
         # The arena does not restart ended bouts by itself here, so this is the state every step produced,

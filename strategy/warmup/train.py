@@ -247,7 +247,9 @@ def build(cfg: WarmupConfig) -> Trainer:
     real = real_transitions(release)
     disc = AmpDiscriminator(cfg.amp)
     env_cfg = dataclasses.replace(cfg.env, arena=dataclasses.replace(cfg.env.arena, seed=cfg.seed))
-    env = WarmupEnv(None if env_cfg.joint_space else skills, disc, env_cfg, reference=release)
+    env = WarmupEnv(
+        None if env_cfg.joint_space else skills, disc, env_cfg, reference=release, opponent_skills=skills
+    )
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         alg = PPO.construct_algorithm(env.get_observations(), env, runner_dict(cfg.policy_ppo()), "cpu")
