@@ -27,13 +27,14 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import shlex
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+from robostriker.skills.runlog import METRICS_FILE, read_metrics
 
 RS = [sys.executable, "-m", "robostriker.cli.main"]
 ALGOS = ["ls-nfsp", "naive-sp", "fictitious-sp", "ls-nfsp-no-amp", "ppo-only", "no-warmup", "joint-space"]
@@ -71,11 +72,9 @@ def spent_minutes(run_dir: Path) -> float:
     A resumed run truncates its metrics to the checkpoint it resumes from, so the sum counts the
     iterations the policy kept, not those a stop threw away.
     """
-    path = run_dir / "metrics.csv"
-    if not path.is_file():
+    if not (run_dir / METRICS_FILE).is_file():
         return 0.0
-    with path.open() as f:
-        return sum(float(row["iteration_s"]) for row in csv.DictReader(f)) / 60.0
+    return sum(float(row["iteration_s"]) for row in read_metrics(run_dir)) / 60.0
 
 
 def train(kind: str, source: Path, run_dir: Path, minutes: float, extra: list[str]) -> None:
